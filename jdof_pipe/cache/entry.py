@@ -1,0 +1,189 @@
+"""One cache entry ``<cache>/<stage>/<key>/``: its metadata, part markers and atomic part commits.
+
+Layout::
+
+    meta.json            stage, key, params, inputs, code version, created, host, parts, status
+    parts/<part>.json    completion marker: {files: {rel: sha256}, bytes, seconds, host}
+    parts/_final.json    marker of the files ``finalize`` wrote
+    <data files>         at the entry-relative paths the stage asked for
+    .staging/            private per-attempt folders (removed on commit; stale ones on retry)
+    .locks/              flock files (one per part)
+
+A part is complete iff its marker exists. Its files are fsync'ed and renamed into place *before*
+the marker is written, so a crash at any point leaves either a complete part or an absent one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import socket
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+from jdof_pipe.atomic import fsync_dir, write_json
+from jdof_pipe.cache.keys import sha256_file
+from jdof_pipe.cache.lock import PartLock
+from jdof_pipe.errors import UserError
+from jdof_pipe.stage import PartWriter
+
+FINAL = "_final"
+_PART_ID = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
+
+
+def now_iso() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+
+
+class Entry:
+    """Handle on ``<root>/<stage>/<key>``. Cheap to construct; touches the disk only when asked."""
+
+    def __init__(self, root: Path, stage: str, key: str) -> None:
+        self.root, self.stage, self.key = Path(root), stage, key
+        self.path = self.root / stage / key
+
+    def __repr__(self) -> str:
+        return f"Entry({self.stage}/{self.key})"
+
+    # -- metadata -----------------------------------------------------------------------------
+    @property
+    def meta_path(self) -> Path:
+        return self.path / "meta.json"
+
+    def meta(self) -> dict[str, Any] | None:
+        try:
+            return json.loads(self.meta_path.read_text())
+        except FileNotFoundError:
+            return None
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise UserError(f"{self.meta_path}: corrupt cache metadata (run `jdof-pipe cache verify`)") from None
+
+    def create(self, meta: dict[str, Any]) -> dict[str, Any]:
+        """Write ``meta.json`` (status partial) unless it exists; return the meta on disk."""
+        with PartLock(self.path / ".locks" / "_meta.lock", blocking=True):
+            existing = self.meta()
+            if existing is not None:
+                return existing
+            meta = dict(meta, stage=self.stage, key=self.key, status="partial", created=now_iso(),
+                        host=socket.gethostname())
+            write_json(self.meta_path, meta)
+            return meta
+
+    def parts(self) -> list[str]:
+        meta = self.meta()
+        return list(meta["parts"]) if meta else []
+
+    def is_complete(self) -> bool:
+        meta = self.meta()
+        return bool(meta) and meta.get("status") == "complete"
+
+    def mark_complete(self) -> None:
+        with PartLock(self.path / ".locks" / "_meta.lock", blocking=True):
+            meta = self.meta() or {}
+            if meta.get("status") != "complete":
+                meta.update(status="complete", completed=now_iso())
+                write_json(self.meta_path, meta)
+
+    # -- parts --------------------------------------------------------------------------------
+    def marker_path(self, part: str) -> Path:
+        return self.path / "parts" / f"{part}.json"
+
+    def marker(self, part: str) -> dict[str, Any] | None:
+        try:
+            return json.loads(self.marker_path(part).read_text())
+        except FileNotFoundError:
+            return None
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            return None  # a damaged marker counts as an absent part: it is rebuilt
+
+    def done_parts(self) -> set[str]:
+        folder = self.path / "parts"
+        if not folder.is_dir():
+            return set()
+        return {p.stem for p in folder.glob("*.json") if p.stem != FINAL}
+
+    def file(self, rel: str) -> Path:
+        return self.path / rel
+
+    def files(self) -> dict[str, str]:
+        """All committed files ``{rel: sha256}`` over every part marker (final included)."""
+        out: dict[str, str] = {}
+        for part in sorted(self.done_parts()) + [FINAL]:
+            m = self.marker(part)
+            if m:
+                out.update(m["files"])
+        return out
+
+    def part_files(self, part: str) -> list[str]:
+        m = self.marker(part)
+        return sorted(m["files"]) if m else []
+
+    def lock(self, part: str) -> PartLock:
+        return PartLock(self.path / ".locks" / f"{part}.lock")
+
+    def start_part(self, part: str) -> PartWriter:
+        """A writer on a fresh staging folder. Call with the part's lock held."""
+        if not _PART_ID.match(part):
+            raise ValueError(f"bad part id {part!r}")
+        staging_root = self.path / ".staging"
+        for stale in staging_root.glob(f"{part}.*"):
+            shutil.rmtree(stale, ignore_errors=True)  # left by a killed attempt (we hold the lock)
+        staging = staging_root / f"{part}.{os.getpid()}.{uuid.uuid4().hex[:8]}"
+        staging.mkdir(parents=True)
+        return PartWriter(staging, part)
+
+    def commit_part(self, writer: PartWriter, seconds: float) -> dict[str, Any]:
+        """Move the staged files into place (fsync + rename each), then write the marker."""
+        files: dict[str, str] = {}
+        total = 0
+        dirs: set[Path] = set()
+        for rel in writer.files:
+            src = writer.staging / rel
+            if not src.is_file():
+                raise RuntimeError(f"stage {self.stage} part {writer.part} asked for {rel} but did not write it")
+            fd = os.open(src, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            files[rel] = sha256_file(src)
+            total += src.stat().st_size
+            dst = self.path / rel
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(src, dst)
+            dirs.add(dst.parent)
+        for d in dirs:
+            fsync_dir(d)
+        marker = {"part": writer.part, "files": files, "bytes": total, "seconds": round(seconds, 3),
+                  "host": socket.gethostname(), "created": now_iso()}
+        write_json(self.marker_path(writer.part), marker)
+        shutil.rmtree(writer.staging, ignore_errors=True)
+        return marker
+
+    def drop_part(self, part: str) -> None:
+        """Forget a part (its marker); its files are overwritten when it is rebuilt."""
+        self.marker_path(part).unlink(missing_ok=True)
+
+    # -- integrity ----------------------------------------------------------------------------
+    def verify(self) -> list[tuple[str, str]]:
+        """Re-hash every committed file: ``[(path, problem)]`` for each missing or changed one."""
+        bad: list[tuple[str, str]] = []
+        for part in sorted(self.done_parts()) + [FINAL]:
+            marker_file = self.marker_path(part)
+            if marker_file.exists() and self.marker(part) is None:
+                bad.append((str(marker_file), "corrupt part marker"))
+                continue
+            for rel, digest in (self.marker(part) or {}).get("files", {}).items():
+                path = self.path / rel
+                if not path.is_file():
+                    bad.append((str(path), "missing"))
+                elif sha256_file(path) != digest:
+                    bad.append((str(path), "checksum mismatch"))
+        return bad
+
+    def size_bytes(self) -> int:
+        return sum(p.stat().st_size for p in self.path.rglob("*") if p.is_file())

@@ -1,0 +1,1 @@
+"""The ``jdof-pipe`` command line (click)."""

@@ -1,0 +1,123 @@
+"""``jdof-pipe cache ...``: list, show, verify and garbage-collect cache entries."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from jdof_pipe.cache.entry import Entry
+from jdof_pipe.cache.store import iter_entries, remove_entry, unreferenced
+from jdof_pipe.cli.common import cache_root_option, default_cache_root, open_manifest
+from jdof_pipe.errors import UserError
+
+
+@click.group()
+def cache() -> None:
+    """Inspect and maintain the cache (<cache>/<stage>/<key>/)."""
+
+
+def _summary(e: Entry) -> dict:
+    meta = e.meta() or {}
+    parts = meta.get("parts", [])
+    return {"stage": e.stage, "key": e.key, "status": meta.get("status"), "parts_done": len(e.done_parts()),
+            "parts": len(parts), "created": meta.get("created"), "host": meta.get("host"),
+            "bytes": e.size_bytes(), "path": str(e.path)}
+
+
+def _human(n: int) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024  # type: ignore[assignment]
+    return str(n)
+
+
+@cache.command("ls")
+@cache_root_option
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def ls(cache_root: Path | None, as_json: bool) -> None:
+    """List every entry: stage, key, status, parts, size, creation time."""
+    root = default_cache_root(cache_root)
+    rows = [_summary(e) for e in iter_entries(root)]
+    if as_json:
+        click.echo(json.dumps(rows, indent=2))
+        return
+    if not rows:
+        click.echo(f"(no entries under {root})")
+    for r in rows:
+        click.echo(f"{r['stage']:<16} {r['key']}  {r['status']:<9} {r['parts_done']:>4}/{r['parts']:<4} "
+                   f"{_human(r['bytes']):>10}  {r['created']}")
+
+
+def _entry(root: Path, ref: str) -> Entry:
+    stage, _, key = ref.partition("/")
+    if not key or "/" in key or ".." in ref:
+        raise UserError(f"expected STAGE/KEY, got {ref!r}")
+    e = Entry(root, stage, key)
+    if e.meta() is None:
+        raise UserError(f"no cache entry {ref} under {root}")
+    return e
+
+
+@cache.command("show")
+@click.argument("ref", metavar="STAGE/KEY")
+@cache_root_option
+def show(ref: str, cache_root: Path | None) -> None:
+    """Print an entry's meta.json and its parts."""
+    e = _entry(default_cache_root(cache_root), ref)
+    click.echo(json.dumps(e.meta(), indent=2, sort_keys=True))
+    for part in sorted(e.done_parts()):
+        m = e.marker(part) or {}
+        click.echo(f"part {part}: {len(m.get('files', {}))} files, {_human(m.get('bytes', 0))}, {m.get('seconds')} s")
+
+
+@cache.command("verify")
+@click.option("-m", "--manifest", "manifest_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Only the entries this manifest resolves to.")
+@cache_root_option
+def verify(manifest_path: Path | None, cache_root: Path | None) -> None:
+    """Re-hash every committed file; exit 1 naming each missing or changed file."""
+    if manifest_path is not None:
+        from jdof_pipe.resolve import resolve
+
+        manifest, registry = open_manifest(manifest_path, cache_root)
+        entries = [n.entry for n in resolve(manifest, registry).values() if n.entry.meta() is not None]
+    else:
+        entries = list(iter_entries(default_cache_root(cache_root)))
+    bad = []
+    n_files = 0
+    for e in entries:
+        n_files += len(e.files())
+        bad += e.verify()
+    for path, problem in bad:
+        click.echo(f"BAD {path}: {problem}")
+    click.echo(f"verified {len(entries)} entries, {n_files} files: {len(bad)} bad")
+    if bad:
+        sys.exit(1)
+
+
+@cache.command("gc")
+@click.option("-m", "--manifest", "manifest_paths", multiple=True, required=True,
+              type=click.Path(dir_okay=False, path_type=Path), help="Keep what these manifests resolve to (repeatable).")
+@cache_root_option
+@click.option("--dry-run", is_flag=True, help="List what would be removed.")
+def gc(manifest_paths: tuple[Path, ...], cache_root: Path | None, dry_run: bool) -> None:
+    """Remove entries that no stage of the given manifest(s) resolves to."""
+    from jdof_pipe.resolve import resolve
+
+    keep: set[tuple[str, str]] = set()
+    root = None
+    for mp in manifest_paths:
+        manifest, registry = open_manifest(mp, cache_root)
+        root = manifest.cache_root
+        keep |= {(n.name, n.key) for n in resolve(manifest, registry).values()}
+    assert root is not None
+    doomed = unreferenced(root, keep)
+    for e in doomed:
+        click.echo(f"{'would remove' if dry_run else 'removed'} {e.stage}/{e.key} ({_human(e.size_bytes())})")
+        if not dry_run:
+            remove_entry(e)
+    click.echo(f"{len(doomed)} entries {'to remove' if dry_run else 'removed'}, {len(keep)} kept")

@@ -1,0 +1,53 @@
+"""Shared CLI plumbing: the error-to-exit-code mapping and the manifest/cache options."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from jdof_pipe.errors import StageFailed, UserError
+from jdof_pipe.manifest import Manifest, load_manifest
+from jdof_pipe.registry import Registry
+
+
+class Group(click.Group):
+    """A click group that turns :class:`UserError` into one line + exit 2 and a failed stage into exit 1."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except UserError as exc:
+            click.echo(f"error: {exc}", err=True)
+            sys.exit(2)
+        except StageFailed as exc:
+            import traceback
+
+            cause = exc.__cause__
+            if cause is not None:
+                traceback.print_exception(type(cause), cause, cause.__traceback__, file=sys.stderr)
+            click.echo(f"error: {exc}", err=True)
+            sys.exit(1)
+
+
+manifest_option = click.option(
+    "-m", "--manifest", "manifest_path", required=True, type=click.Path(dir_okay=False, path_type=Path),
+    help="The manifest (YAML) that drives the pipeline.")
+cache_root_option = click.option(
+    "--cache-root", type=click.Path(file_okay=False, path_type=Path), default=None,
+    help="Cache folder; overrides $JDOF_CACHE and the manifest's cache_root.")
+
+
+def open_manifest(path: Path, cache_root: Path | None) -> tuple[Manifest, Registry]:
+    registry = Registry.from_entry_points()
+    return load_manifest(path, registry, cache_root), registry
+
+
+def default_cache_root(cache_root: Path | None) -> Path:
+    import os
+
+    from jdof_pipe.manifest.load import DEFAULT_CACHE_ROOT
+
+    return Path(cache_root or os.environ.get("JDOF_CACHE") or DEFAULT_CACHE_ROOT).resolve()

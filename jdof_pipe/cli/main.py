@@ -1,0 +1,103 @@
+"""``jdof-pipe``: validate, plan and run manifest-driven stages; inspect the cache."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import click
+
+from jdof_pipe import __version__
+from jdof_pipe.cli.common import Group, cache_root_option, manifest_option, open_manifest
+
+
+@click.group(cls=Group, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="jdof-pipe")
+def cli() -> None:
+    """jdof-pipe: self-supervised depth and optical flow towards dynamic objects, as cached stages.
+
+    Every command is driven by a manifest (YAML). Stages write content-addressed cache entries
+    (<cache>/<stage>/<key>/); a rerun with nothing changed is a no-op. Exit codes: 0 success,
+    1 a stage failed, 2 bad usage or bad input.
+    """
+
+
+@cli.command()
+@click.argument("manifest_path", metavar="MANIFEST", type=click.Path(dir_okay=False, path_type=Path))
+def validate(manifest_path: Path) -> None:
+    """Check MANIFEST against the schema: unknown keys, types, missing paths (exit 2 on error)."""
+    manifest, registry = open_manifest(manifest_path, None)
+    from jdof_pipe.resolve import resolve
+
+    nodes = resolve(manifest, registry)
+    click.echo(f"{manifest.path}: ok ({len(nodes)} stages: {', '.join(nodes)})")
+
+
+@cli.command()
+@manifest_option
+@cache_root_option
+@click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
+def plan(manifest_path: Path, cache_root: Path | None, as_json: bool) -> None:
+    """Print each stage of the DAG with its cache key and state (done / partial k of n / missing / stale)."""
+    from jdof_pipe.resolve import resolve
+    from jdof_pipe.state import node_state
+
+    manifest, registry = open_manifest(manifest_path, cache_root)
+    nodes = resolve(manifest, registry)
+    rows = []
+    for name, node in nodes.items():
+        st = node_state(node)
+        rows.append({"stage": name, "key": node.key, "state": st.state, "done_parts": st.done,
+                     "total_parts": st.total, "inputs": {r: nodes[u].key for r, u in node.inputs.items()},
+                     "path": str(node.entry.path)})
+        if not as_json:
+            ins = ", ".join(f"{r}={nodes[u].name}" for r, u in node.inputs.items()) or "-"
+            click.echo(f"{name:<16} {node.key}  {str(st):<18} inputs: {ins}")
+    if as_json:
+        click.echo(json.dumps({"manifest": str(manifest.path), "cache_root": str(manifest.cache_root),
+                               "stages": rows}, indent=2))
+
+
+@cli.command()
+@click.argument("stage", metavar="STAGE|all")
+@manifest_option
+@cache_root_option
+@click.option("--shard-index", type=int, default=None, help="Build only parts with index % N == I.")
+@click.option("--num-shards", type=int, default=None, help="N for --shard-index (default: SLURM_ARRAY_TASK_COUNT).")
+@click.option("--force", is_flag=True, help="Rebuild STAGE's entry from scratch (upstream entries are kept).")
+@click.option("--dry-run", is_flag=True, help="Print what would be built; build nothing.")
+@click.option("--workers", type=int, default=None, help="Local process-pool size (default: manifest, then CPU count).")
+def run(stage: str, manifest_path: Path, cache_root: Path | None, shard_index: int | None,
+        num_shards: int | None, force: bool, dry_run: bool, workers: int | None) -> None:
+    """Run STAGE (or all) of the manifest and whatever it needs upstream; complete entries are skipped.
+
+    With --shard-index/--num-shards (or SLURM_ARRAY_TASK_ID/SLURM_ARRAY_TASK_COUNT) only this
+    process's parts of STAGE are built; upstream stages must then be complete already.
+    """
+    from jdof_pipe.runner import run as run_stages, shard_from_env
+
+    t0 = time.perf_counter()
+    manifest, registry = open_manifest(manifest_path, cache_root)
+    index, count = shard_from_env(shard_index, num_shards)
+    targets = None if stage == "all" else [stage]
+    if targets and stage not in registry.names():
+        from jdof_pipe.errors import UserError
+
+        raise UserError(f"unknown stage {stage!r} (known: {', '.join(registry.names())}, or 'all')")
+    run_stages(manifest, registry, targets, shard_index=index, num_shards=count, force=force,
+               dry_run=dry_run, workers=workers, echo=click.echo)
+    click.echo(f"done in {time.perf_counter() - t0:.1f} s (cache: {manifest.cache_root})")
+
+
+def _register_subcommands() -> None:
+    from jdof_pipe.cli.cache_cmd import cache
+
+    cli.add_command(cache)
+
+
+_register_subcommands()
+
+
+def main() -> None:
+    cli(prog_name="jdof-pipe")

@@ -1,0 +1,18 @@
+"""The project's exception type for mistakes a user can cause.
+
+A :class:`UserError` reaches the CLI as one line on stderr and exit code 2, with no traceback.
+Anything else is a bug and raises normally.
+"""
+
+from __future__ import annotations
+
+
+class UserError(Exception):
+    """Bad usage or bad input: a manifest, a path, a corrupt or mis-shaped file.
+
+    The message must name the file, the key or the sample at fault.
+    """
+
+
+class StageFailed(Exception):
+    """A stage's part raised; the CLI maps this to exit code 1."""

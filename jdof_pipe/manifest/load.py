@@ -1,0 +1,196 @@
+"""Load and validate a manifest: unknown keys, wrong types and missing paths are :class:`UserError`s.
+
+Every message has the form ``FILE:LINE: key.path: problem (expected ...)``. Top-level defaults are
+defined here once; stage parameter defaults live in each stage declaration (``jdof_pipe.stage``).
+Relative paths resolve against the manifest's folder; ``${VAR}`` expands from the environment.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+from typing import Any, Mapping
+
+from jdof_pipe.errors import UserError
+from jdof_pipe.manifest.model import DATASET_FORMATS, DatasetSpec, Manifest
+from jdof_pipe.manifest.yamlpos import load_yaml_with_lines
+from jdof_pipe.stage import Param, Resources
+
+TOP_LEVEL: dict[str, tuple[tuple[type, ...], str]] = {
+    "name": ((str,), "a string"),
+    "cache_root": ((str,), "a path"),
+    "seed": ((int,), "an integer"),
+    "deterministic": ((bool,), "true or false"),
+    "workers": ((int,), "an integer (local process-pool size)"),
+    "datasets": ((dict,), "a mapping name -> {format, root}"),
+    "splits": ((dict,), "a mapping name -> split file path"),
+    "stages": ((dict,), "a mapping stage -> {params, resources}"),
+}
+DEFAULT_CACHE_ROOT = ".jdof-cache"
+_VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
+
+
+class _Checker:
+    def __init__(self, path: Path, lines: dict[tuple[str, ...], int]) -> None:
+        self.path, self.lines = path, lines
+
+    def fail(self, keys: tuple[str, ...], problem: str) -> UserError:
+        line = None
+        for n in range(len(keys), -1, -1):
+            line = self.lines.get(keys[:n])
+            if line:
+                break
+        where = f"{self.path}:{line}" if line else str(self.path)
+        return UserError(f"{where}: {'.'.join(keys) or '<top>'}: {problem}")
+
+    def mapping(self, value: Any, keys: tuple[str, ...]) -> dict[str, Any]:
+        if value is None:
+            return {}
+        if not isinstance(value, dict):
+            raise self.fail(keys, f"expected a mapping, got {type(value).__name__}")
+        return value
+
+    def known(self, value: Mapping[str, Any], allowed: list[str], keys: tuple[str, ...]) -> None:
+        for k in value:
+            if k not in allowed:
+                raise self.fail(keys + (str(k),), f"unknown key (expected one of: {', '.join(allowed)})")
+
+    def typed(self, value: Any, types: tuple[type, ...], keys: tuple[str, ...], expected: str) -> None:
+        ok = isinstance(value, types) and not (isinstance(value, bool) and bool not in types)
+        if float in types and isinstance(value, int) and not isinstance(value, bool):
+            ok = True
+        if not ok:
+            raise self.fail(keys, f"expected {expected}, got {type(value).__name__} {value!r}")
+
+    def existing_path(self, value: Any, keys: tuple[str, ...]) -> Path:
+        self.typed(value, (str,), keys, "a path")
+        p = self.expand(value, keys)
+        if not p.exists():
+            raise self.fail(keys, f"path does not exist: {p}")
+        return p
+
+    def expand(self, value: str, keys: tuple[str, ...]) -> Path:
+        def sub(m: re.Match[str]) -> str:
+            var = m.group(1)
+            if var not in os.environ:
+                raise self.fail(keys, f"environment variable ${{{var}}} is not set")
+            return os.environ[var]
+
+        p = Path(_VAR.sub(sub, value)).expanduser()
+        return p if p.is_absolute() else (self.path.parent / p).resolve()
+
+
+def check_param(ck: _Checker, spec: Param, value: Any, keys: tuple[str, ...]) -> None:
+    """Validate one stage parameter value against its declaration."""
+    if spec.choices is not None:
+        if value not in spec.choices:
+            raise ck.fail(keys, f"expected {spec.describe()}, got {value!r}")
+        return
+    types = spec.type if isinstance(spec.type, tuple) else (spec.type,)
+    if value is None and type(None) in types:
+        return
+    ck.typed(value, types, keys, spec.describe())
+    if spec.item is not None and isinstance(value, list):
+        items = spec.item if isinstance(spec.item, tuple) else (spec.item,)
+        for i, v in enumerate(value):
+            ck.typed(v, items, keys + (str(i),), spec.describe())
+    if spec.minimum is not None and isinstance(value, (int, float)) and value < spec.minimum:
+        raise ck.fail(keys, f"expected {spec.describe()}, got {value!r}")
+
+
+def _stages(ck: _Checker, raw: dict[str, Any], registry: Any) -> tuple[dict, dict]:
+    params_out: dict[str, dict[str, Any]] = {}
+    res_out: dict[str, dict[str, Any]] = {}
+    names = registry.names()
+    res_types = Resources.field_types()
+    for name, body in raw.items():
+        keys = ("stages", str(name))
+        if name not in names:
+            raise ck.fail(keys, f"unknown stage (expected one of: {', '.join(sorted(names))})")
+        body = ck.mapping(body, keys)
+        ck.known(body, ["params", "resources"], keys)
+        stage = registry.get(name)
+        params = ck.mapping(body.get("params"), keys + ("params",))
+        ck.known(params, list(stage.params), keys + ("params",))
+        for k, v in params.items():
+            check_param(ck, stage.params[k], v, keys + ("params", k))
+        resources = ck.mapping(body.get("resources"), keys + ("resources",))
+        ck.known(resources, list(res_types), keys + ("resources",))
+        for k, v in resources.items():
+            if v is not None:
+                ck.typed(v, res_types[k], keys + ("resources", k), res_types[k][0].__name__)
+        params_out[name], res_out[name] = dict(params), dict(resources)
+    return params_out, res_out
+
+
+def load_manifest(path: str | Path, registry: Any, cache_root: str | Path | None = None) -> Manifest:
+    """Load, validate and resolve ``path``. ``cache_root`` (CLI flag) beats ``$JDOF_CACHE``, which
+    beats the manifest's ``cache_root``, which beats ``./.jdof-cache``."""
+    path = Path(path).resolve()
+    data, lines = load_yaml_with_lines(path)
+    ck = _Checker(path, lines)
+    data = ck.mapping(data, ())
+    ck.known(data, list(TOP_LEVEL), ())
+    for k, v in data.items():
+        ck.typed(v, TOP_LEVEL[k][0], (k,), TOP_LEVEL[k][1])
+
+    datasets: dict[str, DatasetSpec] = {}
+    for name, spec in ck.mapping(data.get("datasets"), ("datasets",)).items():
+        keys = ("datasets", str(name))
+        spec = ck.mapping(spec, keys)
+        ck.known(spec, ["format", "root"], keys)
+        fmt = spec.get("format")
+        if fmt not in DATASET_FORMATS:
+            raise ck.fail(keys + ("format",), f"expected one of {', '.join(DATASET_FORMATS)}, got {fmt!r}")
+        root = None
+        if fmt == "synth":
+            if "root" in spec:
+                raise ck.fail(keys + ("root",), "a synth dataset has no root (the synth stage builds it)")
+        elif "root" not in spec:
+            raise ck.fail(keys, f"missing key 'root' (a {fmt} dataset needs its folder)")
+        else:
+            root = ck.existing_path(spec["root"], keys + ("root",))
+        datasets[str(name)] = DatasetSpec(str(name), fmt, root)
+
+    splits = {
+        str(n): ck.existing_path(p, ("splits", str(n)))
+        for n, p in ck.mapping(data.get("splits"), ("splits",)).items()
+    }
+    stage_params, stage_res = _stages(ck, ck.mapping(data.get("stages"), ("stages",)), registry)
+
+    if cache_root is None:
+        cache_root = os.environ.get("JDOF_CACHE") or None
+    if cache_root is not None:
+        root = Path(cache_root).expanduser().resolve()
+    elif "cache_root" in data:
+        root = ck.expand(data["cache_root"], ("cache_root",))
+    else:
+        root = Path(DEFAULT_CACHE_ROOT).resolve()
+
+    deterministic = bool(data.get("deterministic", False)) or os.environ.get("JDOF_DETERMINISTIC") == "1"
+    manifest = Manifest(
+        path=path,
+        name=str(data.get("name", path.stem)),
+        seed=int(data.get("seed", 0)),
+        deterministic=deterministic,
+        cache_root=root,
+        workers=data.get("workers"),
+        datasets=datasets,
+        splits=splits,
+        stage_params=stage_params,
+        stage_resources=stage_res,
+        lines=lines,
+    )
+    for name in stage_params:
+        stage = registry.get(name)
+        if stage.validate is not None:
+            stage.validate(resolve_params_raw(stage, stage_params[name]), manifest)
+    return manifest
+
+
+def resolve_params_raw(stage: Any, overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Stage defaults overridden by the manifest's values."""
+    out = stage.defaults()
+    out.update(overrides)
+    return out

@@ -1,0 +1,34 @@
+"""A stage's cache state as ``plan`` and ``status`` report it: done / partial k of n / missing / stale."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from jdof_pipe.cache.store import iter_entries
+from jdof_pipe.resolve import Node
+
+
+@dataclass(frozen=True)
+class State:
+    state: str  # "done" | "partial" | "missing" | "stale"
+    done: int
+    total: int | None
+
+    def __str__(self) -> str:
+        if self.state == "partial":
+            return f"partial {self.done} of {self.total}"
+        return self.state
+
+
+def node_state(node: Node) -> State:
+    """``stale`` = this key has no entry but the stage has entries under other keys (outdated)."""
+    meta = node.entry.meta()
+    if meta is not None:
+        total = len(meta["parts"])
+        done = len(node.entry.done_parts() & set(meta["parts"]))
+        if meta.get("status") == "complete":
+            return State("done", total, total)
+        return State("partial", done, total)
+    stage_dir = node.entry.root / node.name
+    others = stage_dir.is_dir() and any(e.stage == node.name for e in iter_entries(node.entry.root))
+    return State("stale" if others else "missing", 0, None)

@@ -1,0 +1,1 @@
+"""Bundled manifests (package data)."""

@@ -1,0 +1,1 @@
+"""Stage modules: one per stage, each exposing STAGE (registered as an entry point)."""

@@ -1,0 +1,29 @@
+"""Shared fixtures: paths, the real-data location (skip with a reason when unset), CLI runner."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def real_data() -> Path:
+    """``$JDOF_REAL_DATA`` (the shared KITTI/Cityscapes samples); skips the test when unset."""
+    value = os.environ.get("JDOF_REAL_DATA")
+    if not value:
+        pytest.skip("JDOF_REAL_DATA is not set (point it at shared/real-data to run real-data tests)")
+    path = Path(value)
+    if not path.is_dir():
+        pytest.skip(f"JDOF_REAL_DATA={value} is not a directory")
+    return path
+
+
+@pytest.fixture(autouse=True)
+def _isolated_cache_env(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("JDOF_CACHE", raising=False)
+    monkeypatch.delenv("SLURM_ARRAY_TASK_ID", raising=False)
+    monkeypatch.delenv("SLURM_ARRAY_TASK_COUNT", raising=False)
