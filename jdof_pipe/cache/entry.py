@@ -82,10 +82,14 @@ class Entry:
         return bool(meta) and meta.get("status") == "complete"
 
     def mark_complete(self) -> None:
+        """Set status complete; a ``summary.json`` the stage wrote is copied into meta's ``summary``."""
         with PartLock(self.path / ".locks" / "_meta.lock", blocking=True):
             meta = self.meta() or {}
             if meta.get("status") != "complete":
                 meta.update(status="complete", completed=now_iso())
+                summary = self.path / "summary.json"
+                if summary.is_file():
+                    meta["summary"] = json.loads(summary.read_text())
                 write_json(self.meta_path, meta)
 
     # -- parts --------------------------------------------------------------------------------

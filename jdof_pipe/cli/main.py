@@ -90,6 +90,28 @@ def run(stage: str, manifest_path: Path, cache_root: Path | None, shard_index: i
     click.echo(f"done in {time.perf_counter() - t0:.1f} s (cache: {manifest.cache_root})")
 
 
+@cli.command("stages")
+@click.option("--markdown", is_flag=True, help="Print the parameter reference as Markdown tables.")
+def stages_cmd(markdown: bool) -> None:
+    """List the registered stages with their inputs, parameters (defaults, types) and resources."""
+    from jdof_pipe.registry import Registry
+
+    registry = Registry.from_entry_points()
+    for name in registry.names():
+        st = registry.get(name)
+        inputs = st.inputs if not callable(st.inputs) else "depends on params"
+        if markdown:
+            click.echo(f"### `{name}` (version {st.version})\n\n{st.doc}\n\nInputs: {inputs or '-'}. "
+                       f"Outputs: {', '.join(st.outputs)}.\n\n| param | default | type | meaning |\n|---|---|---|---|")
+            for k, p in st.params.items():
+                click.echo(f"| `{k}` | `{p.default!r}` | {p.describe()} | {p.doc} |")
+            click.echo("")
+        else:
+            click.echo(f"{name} (v{st.version}): {st.doc}")
+            for k, p in st.params.items():
+                click.echo(f"    {k} = {p.default!r}  [{p.describe()}]  {p.doc}")
+
+
 def _register_subcommands() -> None:
     from jdof_pipe.cli.cache_cmd import cache
 
@@ -101,3 +123,7 @@ _register_subcommands()
 
 def main() -> None:
     cli(prog_name="jdof-pipe")
+
+
+if __name__ == "__main__":
+    main()
