@@ -203,7 +203,9 @@ def run(manifest: Manifest, registry: Registry, targets: list[str] | None = None
                        num_shards=num_shards if name in wanted else 1, workers=n_workers,
                        dry_run=dry_run, echo=echo)
         reports.append(rep)
-        if not dry_run:
+        if not dry_run and rep.complete and not rep.built and not rep.skipped:
+            echo(f"{name} {node.key}: complete (nothing to do)")
+        elif not dry_run:
             status = "complete" if rep.complete else "incomplete (other shards pending)"
             echo(f"{name} {node.key}: built {len(rep.built)}, already done {rep.skipped}"
                  + (f", other shards {rep.not_mine}" if rep.not_mine else "") + f" -> {status}")

@@ -121,3 +121,13 @@ def gc(manifest_paths: tuple[Path, ...], cache_root: Path | None, dry_run: bool)
         if not dry_run:
             remove_entry(e)
     click.echo(f"{len(doomed)} entries {'to remove' if dry_run else 'removed'}, {len(keep)} kept")
+
+
+def _register() -> None:
+    from jdof_pipe.cli.inspect_cmd import query, show_sample
+
+    cache.add_command(show_sample)
+    cache.add_command(query)
+
+
+_register()

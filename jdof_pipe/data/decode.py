@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import torch
 
@@ -111,6 +112,30 @@ def index_shard(path: str | Path, expected_count: int | None = None) -> ShardInd
                       np.array(table, dtype=np.int64).reshape(-1, 5, 2))
 
 
+class ShardFiles:
+    """Read-only file descriptors for a list of shards, opened on first use, closed on exit."""
+
+    def __init__(self, paths: list[str]) -> None:
+        self.paths = paths
+        self._fds: dict[int, int] = {}
+
+    def fd(self, s: int) -> int:
+        if s not in self._fds:
+            try:
+                self._fds[s] = os.open(self.paths[s], os.O_RDONLY)
+            except OSError as e:
+                raise UserError(f"{self.paths[s]}: cannot open shard: {e}") from None
+        return self._fds[s]
+
+    def __enter__(self) -> "ShardFiles":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for fd in self._fds.values():
+            os.close(fd)
+        self._fds.clear()
+
+
 def read_raw(fd: int, index: ShardIndex, i: int) -> bytes:
     """The bytes of sample ``i`` (its members' headers and data) from an open file descriptor."""
     n = int(index.length[i])
@@ -121,7 +146,13 @@ def read_raw(fd: int, index: ShardIndex, i: int) -> bytes:
 
 
 def _chw(rgb: np.ndarray) -> torch.Tensor:
-    return torch.from_numpy(np.ascontiguousarray(rgb.transpose(2, 0, 1)))
+    """(H, W, 3) -> contiguous (3, H, W); ``cv2.split`` into a preallocated array is ~4x faster
+    than a numpy transpose copy."""
+    out = np.empty((3, *rgb.shape[:2]), dtype=np.uint8)
+    planes = cv2.split(rgb, [out[0], out[1], out[2]])
+    if not np.may_share_memory(planes[0], out):  # the binding reallocated: copy instead
+        out = np.stack(planes)
+    return torch.from_numpy(out)
 
 
 def decode_sample(raw: bytes, index: ShardIndex, i: int) -> dict[str, Any]:

@@ -10,7 +10,8 @@ is the member's basename up to its first dot, the rest is the field name)::
 With ``image_format="png"`` the frames are ``k.prev.png`` ... instead (lossless). JPEG and PNG are
 encoded with OpenCV, which stores BGR: the frames are converted from RGB on the way in and decoded
 straight to RGB on the way out. Keys are ``[A-Za-z0-9_-]{1,80}``: no dots (webdataset would split
-there), no path separators, short enough for a plain USTAR header.
+there), no path separators, short enough for a plain USTAR header. (webdataset lowercases field
+names: its readers see ``k.npy`` for ``K.npy``.)
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ PNG_COMPRESSION = 3
 
 
 @dataclass(frozen=True)
-class Triplet:
+class TripletSample:
     """One training sample before encoding.
 
     ``prev``/``cur``/``next``: (H, W, 3) uint8 RGB, all the same size; ``K``: (3, 3) intrinsics for
@@ -80,7 +81,7 @@ def _encode_image(key: str, name: str, rgb: np.ndarray, image_format: str, quali
 
 
 def encode_sample(
-    sample: Triplet, image_format: str = "jpg", jpeg_quality: int = 95
+    sample: TripletSample, image_format: str = "jpg", jpeg_quality: int = 95
 ) -> list[tuple[str, bytes]]:
     """Encode one sample to its tar members ``[(f"{key}.{ext}", data), ...]`` in member order."""
     key = validate_key(sample.key)
@@ -88,10 +89,10 @@ def encode_sample(
     if not 1 <= int(jpeg_quality) <= 100:
         raise UserError(f"bad jpeg_quality {jpeg_quality!r}: expected 1..100")
     frames = (sample.prev, sample.cur, sample.next)
-    shapes = {getattr(f, "shape", None) for f in frames}
+    data = [_encode_image(key, n, f, image_format, jpeg_quality) for n, f in zip(FRAMES, frames)]
+    shapes = {f.shape for f in frames}
     if len(shapes) != 1:
         raise UserError(f"sample {key!r}: prev/cur/next differ in shape: {sorted(map(str, shapes))}")
-    data = [_encode_image(key, n, f, image_format, jpeg_quality) for n, f in zip(FRAMES, frames)]
     K = np.asarray(sample.K, dtype=np.float32)
     if K.shape != (3, 3) or not np.isfinite(K).all():
         raise UserError(f"sample {key!r}: K must be a finite (3, 3) matrix, got shape {K.shape}")
@@ -114,8 +115,22 @@ def decode_image(data: bytes | memoryview, where: str) -> np.ndarray:
     return img
 
 
+def _npy_header() -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, np.zeros((3, 3), dtype="<f4"), allow_pickle=False)
+    return buf.getvalue()[:-36]
+
+
+K_NPY_HEADER = _npy_header()  # what np.save writes before a little-endian float32 (3, 3)
+
+
 def decode_K(data: bytes | memoryview, where: str) -> np.ndarray:
-    """``K.npy`` bytes -> (3, 3) float32 (loaded with ``allow_pickle=False``)."""
+    """``K.npy`` bytes -> (3, 3) float32 (loaded with ``allow_pickle=False``).
+
+    Fast path: the exact header this module writes, then 36 bytes of data; else ``np.load``."""
+    n = len(K_NPY_HEADER)
+    if len(data) == n + 36 and data[:n] == K_NPY_HEADER:
+        return np.frombuffer(data, dtype="<f4", count=9, offset=n).reshape(3, 3).copy()
     try:
         K = np.load(io.BytesIO(data), allow_pickle=False)
     except (ValueError, OSError, EOFError) as e:

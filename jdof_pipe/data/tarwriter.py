@@ -21,7 +21,7 @@ from types import TracebackType
 from typing import Iterable
 
 from jdof_pipe.atomic import commit, temp_path
-from jdof_pipe.data.shardfmt import Triplet, encode_sample, member_exts
+from jdof_pipe.data.shardfmt import TripletSample, encode_sample, member_exts
 from jdof_pipe.errors import UserError
 
 MTIME = 0
@@ -70,7 +70,7 @@ class ShardWriter:
         self._file = open(self._target, "wb")
         self._tar = tarfile.open(fileobj=self._file, mode="w", format=tarfile.USTAR_FORMAT)
 
-    def add(self, sample: Triplet) -> None:
+    def add(self, sample: TripletSample) -> None:
         """Encode and append one sample."""
         members = encode_sample(sample, self.image_format, self.jpeg_quality)
         if sample.key in self._seen:
@@ -109,12 +109,12 @@ class ShardWriter:
 
 def write_shard(
     path: str | Path,
-    samples: Iterable[Triplet | tuple],
+    samples: Iterable[TripletSample | tuple],
     image_format: str = "jpg",
     jpeg_quality: int = 95,
     atomic: bool = True,
 ) -> ShardInfo:
-    """Write ``samples`` to the tar ``path``; each is a :class:`Triplet` or the tuple
+    """Write ``samples`` to the tar ``path``; each is a :class:`TripletSample` or the tuple
     ``(key, prev, cur, next, K, meta)`` with frames (H, W, 3) uint8 RGB and K (3, 3).
 
     Returns the :class:`ShardInfo` (count and keys: the shard stage records the count, which the
@@ -122,5 +122,5 @@ def write_shard(
     """
     with ShardWriter(path, image_format, jpeg_quality, atomic) as w:
         for s in samples:
-            w.add(s if isinstance(s, Triplet) else Triplet(*s))
+            w.add(s if isinstance(s, TripletSample) else TripletSample(*s))
     return w.info

@@ -103,9 +103,12 @@ def kitti_key(entry: SplitEntry) -> str:
 
 
 def enumerate_kitti_triplets(
-    root: str | Path, split_entries: list[SplitEntry], width: int, height: int, stride: int = 1
+    root: str | Path, split_entries: list[SplitEntry], width: int, height: int, stride: int = 1,
+    dataset: str = "kitti",
 ) -> tuple[list[Triplet], list[Skipped]]:
     """Triplets ``(t - stride, t, t + stride)`` for each split entry, in split order.
+
+    ``dataset`` only labels the triplets (e.g. ``"synth"`` for the synthetic world's KITTI layout).
 
     An entry with a missing frame (itself or a neighbour) or repeating an earlier entry is
     skipped and listed; a missing date or drive folder is a UserError naming the path.
@@ -120,10 +123,11 @@ def enumerate_kitti_triplets(
     triplets: list[Triplet] = []
     skipped: list[Skipped] = []
     seen: set[str] = set()
+    drives: dict[str, Path] = {}
     offsets = (-stride, 0, stride)
     for e in split_entries:
         key = kitti_key(e)
-        drive = drive_dir(root, e.folder)
+        drive = drives.get(e.folder) or drives.setdefault(e.folder, drive_dir(root, e.folder))
         if key in seen:
             skipped.append(Skipped(key, "duplicate of an earlier split entry"))
             continue
@@ -138,7 +142,7 @@ def enumerate_kitti_triplets(
         K, orig = intrinsics[(e.date, e.side)]
         prev, cur, nxt = (str(p) for p in paths)
         triplets.append(Triplet(
-            key=key, dataset="kitti", drive=e.drive, frame=e.frame, side=e.side,
+            key=key, dataset=dataset, drive=e.drive, frame=e.frame, side=e.side,
             prev=prev, cur=cur, next=nxt, K=k_tuple(K), orig_size=orig, size=size,
             crop_box=(0, 0, orig[0], orig[1]),
         ))

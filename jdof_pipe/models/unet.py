@@ -18,7 +18,8 @@ class UNet(nn.Module):
 
     ``forward(x (B, in_ch, H, W))`` returns decoder features finest first:
     ``[(B, widths[0], H, W), (B, widths[1], H/2, W/2), ..., (B, widths[L-2], ...)]``.
-    Any H, W work (upsampling targets the skip's size); multiples of ``2**(L-1)`` avoid rounding.
+    Any H, W >= 2**L work (upsampling targets the skip's size; reflection padding needs >= 2 px
+    at the coarsest level); multiples of ``2**(L-1)`` avoid rounding.
     """
 
     def __init__(self, in_channels: int, widths: Sequence[int]) -> None:

@@ -1,0 +1,1 @@
+"""Preliminary optical flow for motion segmentation: OpenCV DIS (cold start) or a FlowNet checkpoint."""

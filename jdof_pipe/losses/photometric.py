@@ -1,0 +1,55 @@
+"""The paper's photometric error L_pe and the masked bilateral per-region loss L_ph,r."""
+
+from __future__ import annotations
+
+from torch import Tensor
+
+from jdof_pipe.geometry.warp import warp_by_depth_pose, warp_by_flow
+from jdof_pipe.losses.ssim import ssim
+
+ALPHA = 0.45
+
+
+def photometric_error(a: Tensor, b: Tensor, alpha: float = ALPHA) -> Tensor:
+    """``L_pe = alpha (1 - SSIM(a, b)) + (1 - 2 alpha) |a - b|``, averaged over channels.
+
+    a, b: ``(B, C, H, W)`` -> ``(B, 1, H, W)``. SSIM is not halved (paper eq. for L_pe, DESIGN §1).
+    """
+    s = (alpha * (1.0 - ssim(a, b))).mean(dim=1, keepdim=True)
+    l1 = (a - b).abs().mean(dim=1, keepdim=True)
+    return s + (1.0 - 2.0 * alpha) * l1
+
+
+def masked_mean(values: Tensor, weight: Tensor) -> Tensor:
+    """Per-item weighted mean: values, weight ``(N, 1, H, W)`` -> ``(N,)`` (0 where weight sums to 0)."""
+    num = (values * weight).flatten(1).sum(dim=1)
+    den = weight.flatten(1).sum(dim=1)
+    return num / den.clamp(min=1.0)
+
+
+def region_photometric_loss(frames_t: Tensor, frames_t1: Tensor, depth_t: Tensor, depth_t1: Tensor,
+                            T_fwd: Tensor, T_bwd: Tensor, K: Tensor, mask_t: Tensor, mask_t1: Tensor,
+                            alpha: float = ALPHA) -> Tensor:
+    """Bilateral loss per region item, ``L_ph,r = L_pe(I_t+1, I_t->t+1) + L_pe(I_t, I_t+1->t)``.
+
+    All inputs per item (N): frames ``(N, 3, H, W)`` (the images sampled and compared), depths
+    ``(N, 1, H, W)`` of the region in t and t+1, T_fwd / T_bwd ``(N, 4, 4)`` for t -> t+1 and
+    t+1 -> t, K ``(N, 3, 3)``, masks ``(N, 1, H, W)``. ``I_t+1->t`` samples frame t+1 at
+    ``project(D_t, T_fwd)`` and is compared with frame t inside ``mask_t`` and the warp's validity;
+    ``I_t->t+1`` samples frame t at ``project(D_t+1, T_bwd)``, compared inside ``mask_t1``.
+    Each direction is a mean over its mask; returns ``(N,)``.
+    """
+    warped_bwd, valid_bwd = warp_by_depth_pose(frames_t1, depth_t, T_fwd, K)     # I_{t+1 -> t}
+    warped_fwd, valid_fwd = warp_by_depth_pose(frames_t, depth_t1, T_bwd, K)     # I_{t -> t+1}
+    to_t = masked_mean(photometric_error(frames_t, warped_bwd, alpha), mask_t * valid_bwd)
+    to_t1 = masked_mean(photometric_error(frames_t1, warped_fwd, alpha), mask_t1 * valid_fwd)
+    return to_t + to_t1
+
+
+def flow_photometric_loss(frames_t: Tensor, frames_t1: Tensor, flow: Tensor, alpha: float = ALPHA) -> Tensor:
+    """Self-supervised flow loss: mean L_pe(I_t, I_t+1 warped by flow) over valid pixels.
+
+    frames ``(B, 3, H, W)``, flow ``(B, 2, H, W)`` t -> t+1 at full resolution -> scalar.
+    """
+    warped, valid = warp_by_flow(frames_t1, flow)
+    return masked_mean(photometric_error(frames_t, warped, alpha), valid.to(flow.dtype)).mean()

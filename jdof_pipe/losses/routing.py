@@ -1,0 +1,101 @@
+"""Gradient routing of the joint objective (DESIGN §1 item 5).
+
+DepthNet and PoseNet minimise ``L_ph + lambda L_flow`` with the FlowNet's flow detached (a constant
+for them); FlowNet minimises ``L_flow`` alone with the synthesised flow detached. Because each
+objective only reaches its own networks, ``(obj.depth_pose + obj.flow).backward()`` in one call
+gives every network exactly its paper gradient (and separate optimisers per net then step).
+
+Scales: every disparity scale is upsampled to full resolution (monodepth2) and gives its own L_ph
+and L_flow against the finest FlowNet output; every FlowNet scale is brought to full resolution
+(:func:`resize_flow`) and compared with the flow synthesised from the finest depth. Each objective
+is the mean over its scales. L_flow is averaged over pixels that belong to some region.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from jdof_pipe.geometry.pose import pose_vec_to_mat
+from jdof_pipe.losses.flow_loss import flow_epe_loss, multiscale_flow_loss, synthesize_flow
+from jdof_pipe.losses.photometric import ALPHA, region_photometric_loss
+from jdof_pipe.losses.regions import RegionBatch, composite, sum_over_regions
+from jdof_pipe.losses.smoothness import disparity_smoothness
+from jdof_pipe.models.depth import disp_to_depth
+from jdof_pipe.models.joint import JointOutputs
+
+
+@dataclass(frozen=True)
+class JointLossConfig:
+    """alpha of L_pe, lambda (flow_weight), optional disparity smoothness (the paper uses none;
+    weighted ``w / 2**s`` per scale as monodepth2) and the depth range of ``disp_to_depth``."""
+
+    alpha: float = ALPHA
+    flow_weight: float = 0.1
+    smoothness_weight: float = 0.0
+    min_depth: float = 0.1
+    max_depth: float = 100.0
+
+
+@dataclass
+class Objectives:
+    """depth_pose, flow: scalar objectives; terms: detached scalars for logging; depth
+    ``(B, 1, H, W)`` composite region depth and synth_flow ``(B, 2, H, W)``, both finest, detached."""
+
+    depth_pose: Tensor
+    flow: Tensor
+    depth: Tensor
+    synth_flow: Tensor
+    terms: dict[str, float] = field(default_factory=dict)
+
+
+def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: Tensor,
+                     regions: RegionBatch, config: JointLossConfig = JointLossConfig(),
+                     flow_valid: Tensor | None = None) -> Objectives:
+    """The two objectives from one forward pass.
+
+    frames ``(B, 3, H, W)``, K ``(B, 3, 3)`` at full resolution, regions over those B samples;
+    flow_valid ``(B, 1, H, W)`` optionally restricts L_flow further.
+    """
+    b, _, h, w = frames_t.shape
+    idx = regions.sample_index
+    Kn, ft, ft1 = K[idx], frames_t[idx], frames_t1[idx]
+    T_fwd, T_bwd = pose_vec_to_mat(out.pose_fwd), pose_vec_to_mat(out.pose_bwd)
+    covered = composite(torch.ones_like(regions.masks_t), regions.masks_t, idx, b) > 0
+    valid = covered if flow_valid is None else covered & flow_valid.bool()
+    target = out.flows[0].detach()
+    if tuple(target.shape[-2:]) != (h, w):
+        raise ValueError(f"finest flow is {tuple(target.shape[-2:])}, frames are {(h, w)}")
+
+    ph_terms, fl_terms, sm_terms = [], [], []
+    depth0 = synth0 = None
+    for s, (d_t, d_t1) in enumerate(zip(out.disp_t, out.disp_t1)):
+        up_t = F.interpolate(d_t, size=(h, w), mode="bilinear", align_corners=False)
+        up_t1 = F.interpolate(d_t1, size=(h, w), mode="bilinear", align_corners=False)
+        _, depth_t = disp_to_depth(up_t, config.min_depth, config.max_depth)
+        _, depth_t1 = disp_to_depth(up_t1, config.min_depth, config.max_depth)
+        per_item = region_photometric_loss(ft, ft1, depth_t, depth_t1, T_fwd, T_bwd, Kn,
+                                           regions.masks_t, regions.masks_t1, config.alpha)
+        ph_terms.append(sum_over_regions(per_item, idx, b).mean())
+        synth = synthesize_flow(depth_t, T_fwd, Kn, regions.masks_t, idx, b)
+        fl_terms.append(flow_epe_loss(synth, target, valid))
+        if config.smoothness_weight > 0:
+            img = F.interpolate(regions.images_t, size=d_t.shape[-2:], mode="area")
+            sm_terms.append(disparity_smoothness(d_t, img) / (2 ** s))
+        if s == 0:
+            depth0, synth0 = composite(depth_t, regions.masks_t, idx, b), synth
+
+    l_ph = torch.stack(ph_terms).mean()
+    l_flow_dp = torch.stack(fl_terms).mean()
+    depth_pose = l_ph + config.flow_weight * l_flow_dp
+    l_smooth = torch.stack(sm_terms).mean() if sm_terms else torch.zeros((), device=l_ph.device)
+    depth_pose = depth_pose + config.smoothness_weight * l_smooth
+    assert synth0 is not None and depth0 is not None
+    flow_obj = multiscale_flow_loss(out.flows, synth0.detach(), valid)
+    terms = {"ph": float(l_ph.detach()), "flow_dp": float(l_flow_dp.detach()),
+             "flow_net": float(flow_obj.detach()), "smooth": float(l_smooth.detach())}
+    return Objectives(depth_pose=depth_pose, flow=flow_obj, depth=depth0.detach(),
+                      synth_flow=synth0.detach(), terms=terms)

@@ -1,0 +1,1 @@
+"""Pictures for humans: flow colour wheel, label overlays, depth colour maps, side-by-side panels."""
