@@ -48,7 +48,8 @@ def build_region_batch(frames_t: Tensor, frames_t1: Tensor, masks_t: Tensor,
     if masks_t1 is None:
         masks_t1 = masks_t
     b, r = masks_t.shape[:2]
-    keep = masks_t.flatten(2).sum(dim=2) > 0 if drop_empty else torch.ones(b, r, dtype=torch.bool)
+    keep = (masks_t.flatten(2).sum(dim=2) > 0 if drop_empty
+            else torch.ones(b, r, dtype=torch.bool, device=masks_t.device))
     sample_index, region_index = keep.nonzero(as_tuple=True)
     m_t = masks_t[sample_index, region_index].unsqueeze(1).to(frames_t.dtype)
     m_t1 = masks_t1[sample_index, region_index].unsqueeze(1).to(frames_t.dtype)

@@ -10,6 +10,7 @@ sample key or file so that the message names it.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from jdof_pipe.errors import UserError
 
@@ -23,7 +24,7 @@ def where(sample: str | None) -> str:
     return f" (sample {sample})" if sample else ""
 
 
-def as_float64(name: str, a: object, sample: str | None) -> np.ndarray:
+def as_float64(name: str, a: ArrayLike, sample: str | None) -> np.ndarray:
     """``a`` as a float64 array; raises :class:`MetricInputError` when it is not numeric."""
     arr = np.asarray(a)
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
@@ -31,7 +32,7 @@ def as_float64(name: str, a: object, sample: str | None) -> np.ndarray:
     return arr.astype(np.float64, copy=False)
 
 
-def as_mask(name: str, a: object, shape: tuple[int, ...], sample: str | None) -> np.ndarray:
+def as_mask(name: str, a: ArrayLike, shape: tuple[int, ...], sample: str | None) -> np.ndarray:
     """``a`` as a bool array of ``shape``: bool dtype, or integers that are all 0 or 1."""
     arr = np.asarray(a)
     if arr.shape != shape:

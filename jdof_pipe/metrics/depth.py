@@ -17,6 +17,7 @@ import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from jdof_pipe.metrics.checks import MetricInputError, as_float64, where
 
@@ -31,7 +32,7 @@ def _positive(name: str, a: np.ndarray, sample: str | None) -> None:
                                f"{a.size} values are not (e.g. {first!r}){where(sample)}")
 
 
-def depth_errors(gt: object, pred: object, *, sample: str | None = None) -> dict[str, float]:
+def depth_errors(gt: ArrayLike, pred: ArrayLike, *, sample: str | None = None) -> dict[str, float]:
     """The seven depth metrics of matched GT and predicted depths.
 
     gt, pred: ``(N,)`` depths in metres (any equal shapes are accepted and flattened), already

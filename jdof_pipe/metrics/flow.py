@@ -22,6 +22,7 @@ import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from jdof_pipe.metrics.checks import MetricInputError, as_float64, as_mask, where
 
@@ -46,8 +47,11 @@ def _rate(n_out: int, n: int) -> float | None:
     return 100.0 * n_out / n if n > 0 else None
 
 
-def flow_errors(pred: object, gt: object, valid: object, obj_map: object | None = None, *,
-                sample: str | None = None) -> dict[str, float | int | None]:
+FlowResult = dict[str, float | int | None]
+
+
+def flow_errors(pred: ArrayLike, gt: ArrayLike, valid: ArrayLike,
+                obj_map: ArrayLike | None = None, *, sample: str | None = None) -> FlowResult:
     """EPE and Fl-all of one image.
 
     pred, gt: ``(H, W, 2)`` flow in pixels (u, v); valid: ``(H, W)`` bool GT mask;
@@ -73,7 +77,7 @@ def flow_errors(pred: object, gt: object, valid: object, obj_map: object | None 
     out = is_outlier(epe, g[v])
     n_valid, n_out = int(v.sum()), int(out.sum())
     epe_sum = math.fsum(epe.tolist())
-    res: dict[str, float | int | None] = {
+    res: FlowResult = {
         "epe": epe_sum / n_valid, "fl_all": 100.0 * n_out / n_valid,
         "n_valid": n_valid, "n_outliers": n_out, "epe_sum": epe_sum}
     if obj_map is not None:
@@ -89,7 +93,7 @@ def flow_errors(pred: object, gt: object, valid: object, obj_map: object | None 
     return res
 
 
-def pool_flow_errors(per_image: Sequence[Mapping[str, float | int | None]]) -> dict[str, float | int | None]:
+def pool_flow_errors(per_image: Sequence[Mapping[str, float | int | None]]) -> FlowResult:
     """Dataset figures from :func:`flow_errors` results (see the module docstring for the rules).
 
     Returns ``{"epe", "epe_pixel", "fl_all", "n_images", "n_valid", "n_outliers"}`` and, when
@@ -99,7 +103,7 @@ def pool_flow_errors(per_image: Sequence[Mapping[str, float | int | None]]) -> d
         raise MetricInputError("no images to pool: the list of per-image flow errors is empty")
     n_valid = sum(int(r["n_valid"]) for r in per_image)
     n_out = sum(int(r["n_outliers"]) for r in per_image)
-    res: dict[str, float | int | None] = {
+    res: FlowResult = {
         "epe": math.fsum(float(r["epe"]) for r in per_image) / len(per_image),
         "epe_pixel": math.fsum(float(r["epe_sum"]) for r in per_image) / n_valid,
         "fl_all": 100.0 * n_out / n_valid,

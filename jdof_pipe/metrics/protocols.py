@@ -29,6 +29,7 @@ from typing import Literal
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
 from jdof_pipe.metrics.checks import MetricInputError, as_float64, where
 from jdof_pipe.metrics.depth import depth_errors
@@ -48,11 +49,11 @@ def garg_crop_mask(height: int, width: int) -> np.ndarray:
     return mask
 
 
-def prediction_at_gt_size(pred: object, size: tuple[int, int], pred_is: PredKind = "disparity",
+def prediction_at_gt_size(pred: ArrayLike, size: tuple[int, int], pred_is: PredKind = "disparity",
                           *, sample: str | None = None) -> np.ndarray:
     """Predicted depth ``(H, W)`` float64 at GT ``size = (H, W)`` from a ``(h, w)`` disparity or depth.
 
-    The prediction must be finite and > 0 everywhere.
+    pred: ``(h, w)`` or ``(1, h, w)``; it must be finite and > 0 everywhere.
     """
     if pred_is not in ("disparity", "depth"):
         raise MetricInputError(f"pred_is must be 'disparity' or 'depth', got {pred_is!r}")
@@ -82,7 +83,7 @@ class PreparedFrame:
     ratio: float
 
 
-def prepare_frame(gt_depth: object, pred: object, *, pred_is: PredKind = "disparity",
+def prepare_frame(gt_depth: ArrayLike, pred: ArrayLike, *, pred_is: PredKind = "disparity",
                   min_depth: float = 1e-3, max_depth: float = 80.0, garg_crop: bool = True,
                   bound_gt: bool = True, median_scaling: bool = True, scale_factor: float = 1.0,
                   sample: str | None = None) -> PreparedFrame:
@@ -113,7 +114,7 @@ def prepare_frame(gt_depth: object, pred: object, *, pred_is: PredKind = "dispar
     return PreparedFrame(gt=gt, pred=depth, valid=valid, ratio=ratio)
 
 
-def eigen_frame_errors(gt_depth: object, pred: object, *, pred_is: PredKind = "disparity",
+def eigen_frame_errors(gt_depth: ArrayLike, pred: ArrayLike, *, pred_is: PredKind = "disparity",
                        min_depth: float = 1e-3, max_depth: float = 80.0, garg_crop: bool = True,
                        median_scaling: bool = True, scale_factor: float = 1.0,
                        sample: str | None = None) -> tuple[dict[str, float], float]:
@@ -127,7 +128,7 @@ def eigen_frame_errors(gt_depth: object, pred: object, *, pred_is: PredKind = "d
     return depth_errors(frame.gt[frame.valid], frame.pred[frame.valid], sample=sample), frame.ratio
 
 
-def benchmark_frame_errors(gt_depth: object, pred: object, *, pred_is: PredKind = "disparity",
+def benchmark_frame_errors(gt_depth: ArrayLike, pred: ArrayLike, *, pred_is: PredKind = "disparity",
                            min_depth: float = 1e-3, max_depth: float = 80.0,
                            garg_crop: bool = False, median_scaling: bool = True,
                            scale_factor: float = 1.0,
@@ -139,7 +140,7 @@ def benchmark_frame_errors(gt_depth: object, pred: object, *, pred_is: PredKind 
     return depth_errors(frame.gt[frame.valid], frame.pred[frame.valid], sample=sample), frame.ratio
 
 
-def _dynamic_at_gt_size(dynamic: object, size: tuple[int, int], sample: str | None) -> np.ndarray:
+def _dynamic_at_gt_size(dynamic: ArrayLike, size: tuple[int, int], sample: str | None) -> np.ndarray:
     arr = np.asarray(dynamic)
     if arr.dtype != bool and not np.issubdtype(arr.dtype, np.integer):
         raise MetricInputError(f"dynamic mask must be bool or integer labels, got dtype {arr.dtype}"
@@ -153,7 +154,7 @@ def _dynamic_at_gt_size(dynamic: object, size: tuple[int, int], sample: str | No
     return mask.astype(bool)
 
 
-def split_static_dynamic(gt_depth: object, pred: object, dynamic: object, *,
+def split_static_dynamic(gt_depth: ArrayLike, pred: ArrayLike, dynamic: ArrayLike, *,
                          pred_is: PredKind = "disparity", min_depth: float = 1e-3,
                          max_depth: float = 80.0, garg_crop: bool = True, bound_gt: bool = True,
                          median_scaling: bool = True, scale_factor: float = 1.0,
