@@ -66,7 +66,7 @@ def resolve(manifest: Manifest, registry: Registry, targets: list[str] | None = 
         inputs = stage.input_roles(params, manifest)
         input_keys = {role: visit(up).key for role, up in inputs.items()}
         extra = stage.key_extra(params, manifest) if stage.key_extra else {}
-        key = cache_key(stage.name, stage.version, params, input_keys, extra)
+        key = cache_key(stage.name, stage.version, stage.keyed_params(params), input_keys, extra)
         visiting.pop()
         node = Node(stage, params, inputs, input_keys, extra, key, Entry(manifest.cache_root, name, key),
                     resolve_resources(stage, manifest))
@@ -76,3 +76,20 @@ def resolve(manifest: Manifest, registry: Registry, targets: list[str] | None = 
     for name in wanted:
         visit(name)
     return nodes
+
+
+def derived_node(manifest: Manifest, registry: Registry, name: str, overrides: dict[str, Any],
+                 inputs: dict[str, Entry]) -> Node:
+    """A node for stage ``name`` with ``overrides`` on top of the manifest's params and explicit
+    input entries — how a running stage (the trainer's mask refresh) makes ordinary cache entries."""
+    stage = registry.get(name)
+    params = {**resolve_params(stage, manifest), **overrides}
+    unknown = set(overrides) - set(stage.params)
+    if unknown:
+        raise KeyError(f"stage {name} has no params {sorted(unknown)}")
+    roles = {role: e.stage for role, e in inputs.items()}
+    input_keys = {role: e.key for role, e in inputs.items()}
+    extra = stage.key_extra(params, manifest) if stage.key_extra else {}
+    key = cache_key(stage.name, stage.version, stage.keyed_params(params), input_keys, extra)
+    return Node(stage, params, roles, input_keys, extra, key, Entry(manifest.cache_root, name, key),
+                resolve_resources(stage, manifest))

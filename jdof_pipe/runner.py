@@ -16,6 +16,7 @@ import sys
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable
 
 from tqdm import tqdm
@@ -41,13 +42,32 @@ class StageReport:
     complete: bool = False
 
 
-def make_context(node: Node, nodes: dict[str, Node], manifest: Manifest) -> Context:
-    inputs: dict[str, Entry] = {role: nodes[up].entry for role, up in node.inputs.items()}
+def make_context(node: Node, inputs: dict[str, Entry], manifest: Manifest) -> Context:
     return Context(node.stage, node.params, manifest, inputs, node.entry, manifest.seed, manifest.deterministic)
+
+
+def ddp_rank() -> tuple[int, int]:
+    """``(rank, world_size)`` from torchrun's environment (``(0, 1)`` outside torchrun)."""
+    return int(os.environ.get("RANK", "0")), int(os.environ.get("WORLD_SIZE", "1"))
+
+
+def _build_part_follower(ctx: Context, part: str) -> str:
+    """A non-zero DDP rank of a distributed stage: run the part's code, commit nothing."""
+    import tempfile
+
+    from jdof_pipe.stage import PartWriter
+
+    if ctx.entry.marker(part) is not None:
+        return "done"
+    with tempfile.TemporaryDirectory(prefix=f"jdof-rank{ddp_rank()[0]}-") as tmp:
+        ctx.stage.run_part(ctx, part, PartWriter(Path(tmp), part))
+    return "built"
 
 
 def build_part(ctx: Context, part: str, wait: bool = False) -> str:
     """Build one part under its lock: returns ``built``, ``done`` (already there) or ``busy``."""
+    if ctx.stage.distributed and part != FINAL and ddp_rank()[0] != 0:
+        return _build_part_follower(ctx, part)
     entry = ctx.entry
     lock = entry.lock(part)
     lock.blocking = wait
@@ -119,7 +139,7 @@ def _build_parts(ctx: Context, parts: list[str], workers: int, pooled: bool) -> 
     return results
 
 
-def run_node(node: Node, nodes: dict[str, Node], manifest: Manifest, *, shard_index: int = 0,
+def run_node(node: Node, inputs: dict[str, Entry], manifest: Manifest, *, shard_index: int = 0,
              num_shards: int = 1, workers: int = 1, pooled: bool = True, dry_run: bool = False,
              echo: Echo = print) -> StageReport:
     """Bring one stage's entry as close to complete as this process's share allows."""
@@ -128,11 +148,11 @@ def run_node(node: Node, nodes: dict[str, Node], manifest: Manifest, *, shard_in
     if entry.is_complete():
         report.complete = True
         return report
-    for role, up in node.inputs.items():
-        if not nodes[up].entry.is_complete():
-            raise UserError(f"stage {node.name}: input {role!r} (stage {up}, key {nodes[up].key}) is not "
-                            f"complete; run `jdof-pipe run {up}` first")
-    ctx = make_context(node, nodes, manifest)
+    for role, up in inputs.items():
+        if not up.is_complete():
+            raise UserError(f"stage {node.name}: input {role!r} (stage {up.stage}, key {up.key}) is not "
+                            f"complete; run `jdof-pipe run {up.stage}` first")
+    ctx = make_context(node, inputs, manifest)
     meta = entry.meta()
     parts = meta["parts"] if meta else node.stage.parts(ctx)
     done = entry.done_parts()
@@ -199,7 +219,8 @@ def run(manifest: Manifest, registry: Registry, targets: list[str] | None = None
         if sharded and name not in wanted and not node.entry.is_complete():
             raise UserError(f"stage {name} (needed by {', '.join(sorted(wanted))}) is not complete; "
                             "a sharded run does not build upstream stages")
-        rep = run_node(node, nodes, manifest, shard_index=shard_index if name in wanted else 0,
+        inputs = {role: nodes[up].entry for role, up in node.inputs.items()}
+        rep = run_node(node, inputs, manifest, shard_index=shard_index if name in wanted else 0,
                        num_shards=num_shards if name in wanted else 1, workers=n_workers,
                        dry_run=dry_run, echo=echo)
         reports.append(rep)

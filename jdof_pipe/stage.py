@@ -37,6 +37,7 @@ class Param:
     choices: tuple[Any, ...] | None = None
     item: type | tuple[type, ...] | None = None
     minimum: float | None = None
+    keyed: bool = True  # False: left out of the cache key (e.g. a path whose content hash is keyed instead)
 
     def describe(self) -> str:
         """What a valid value looks like, for error messages and ``--help``."""
@@ -149,6 +150,7 @@ class Stage:
     validate: Callable[[Mapping[str, Any], "Manifest"], None] | None = None
     resources: Resources = field(default_factory=Resources)
     sharded: bool = True
+    distributed: bool = False  # True: under torchrun every rank runs run_part; rank 0 commits
 
     def input_roles(self, params: Mapping[str, Any], manifest: "Manifest") -> dict[str, str]:
         """Resolve ``inputs`` to ``{role: stage name}`` for these params."""
@@ -158,3 +160,7 @@ class Stage:
 
     def defaults(self) -> dict[str, Any]:
         return {k: p.default for k, p in self.params.items()}
+
+    def keyed_params(self, params: Mapping[str, Any]) -> dict[str, Any]:
+        """The params that enter the cache key (those declared ``keyed=False`` are left out)."""
+        return {k: v for k, v in params.items() if k not in self.params or self.params[k].keyed}

@@ -22,9 +22,10 @@ from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
 PARAMS = {
     "source": Param("dis", str, "flow source: OpenCV DIS or a FlowNet checkpoint", choices=("dis", "checkpoint")),
     "dis_preset": Param("medium", str, "DIS preset", choices=("ultrafast", "fast", "medium")),
-    "checkpoint": Param(None, (str, type(None)), "FlowNet checkpoint (.pt) for source: checkpoint"),
-    "batch_size": Param(8, int, "FlowNet batch size", minimum=1),
-    "device": Param("auto", str, "cpu, cuda or auto (cuda when available)"),
+    "checkpoint": Param(None, (str, type(None)), "FlowNet checkpoint (.pt) for source: checkpoint "
+                        "(its sha256 is keyed, not its path)", keyed=False),
+    "batch_size": Param(8, int, "FlowNet batch size", minimum=1, keyed=False),
+    "device": Param("auto", str, "cpu, cuda or auto (cuda when available)", keyed=False),
 }
 
 

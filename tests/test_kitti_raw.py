@@ -53,14 +53,14 @@ def test_missing_date_or_drive_is_user_error_naming_path(tmp_path: Path) -> None
         enumerate_kitti_triplets(root, [SplitEntry("2011_09_26/2011_09_26_drive_0099_sync", 1, "l")], 50, 25)
 
 
-@pytest.mark.parametrize("key", ["", "..", "a..b", "a/b", "/abs", "a\\b", "a b", ".hidden", "x\n", "d\u00e9j\u00e0"])
+@pytest.mark.parametrize("key", ["", "..", "a..b", "a/b", "/abs", "a\\b", "a b", ".hidden", "x\n", "d\u00e9j\u00e0", "a.b", "x" * 81])
 def test_sanitize_key_rejects(key: str) -> None:
     with pytest.raises(UserError):
         sanitize_key(key)
 
 
 def test_sanitize_key_accepts_unchanged() -> None:
-    for key in ("2011_09_26_drive_0013_sync_0000000002_l", "bad-honnef_000000_000123", "a.b"):
+    for key in ("2011_09_26_drive_0013_sync_0000000002_l", "bad-honnef_000000_000123"):
         assert sanitize_key(key) == key
 
 

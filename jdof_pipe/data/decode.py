@@ -80,6 +80,7 @@ def index_shard(path: str | Path, expected_count: int | None = None) -> ShardInd
         raise UserError(f"{path}: shard not found")
     members, _ = _read_members(path)
     keys: list[str] = []
+    seen: set[str] = set()
     spans: list[list[int]] = []
     table: list[np.ndarray] = []
     fmt = next((m.name.split(".")[-1] for m in members if m.name.split(".")[-1] in IMAGE_FORMATS), "jpg")
@@ -91,9 +92,10 @@ def index_shard(path: str | Path, expected_count: int | None = None) -> ShardInd
         if fld is None:
             raise UserError(f"{path}: member {m.name!r} is not a field of a {fmt} triplet sample")
         if not keys or keys[-1] != key:
-            if key in keys:
+            if key in seen:
                 raise UserError(f"{path}: members of sample {key!r} are not contiguous")
             keys.append(key)
+            seen.add(key)
             spans.append([m.offset, 0])
             table.append(np.full((5, 2), -1, dtype=np.int64))
         row = table[-1]
@@ -155,24 +157,31 @@ def _chw(rgb: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(out)
 
 
-def decode_sample(raw: bytes, index: ShardIndex, i: int) -> dict[str, Any]:
-    """Decode sample ``i`` from :func:`read_raw`'s bytes.
-
-    Returns ``key`` (str), ``prev``/``cur``/``next`` uint8 torch tensors (3, H, W) RGB (divide by
-    255 for [0, 1]; converting on the accelerator is cheaper), ``K`` float32 (3, 3), ``meta`` dict.
-    """
+def decode_sample_numpy(raw: bytes, index: ShardIndex, i: int) -> dict[str, Any]:
+    """Decode sample ``i`` from :func:`read_raw`'s bytes to numpy: ``key``, ``prev``/``cur``/``next``
+    (H, W, 3) uint8 RGB, ``K`` float32 (3, 3), ``meta`` dict (for stages that work in HWC)."""
     view = memoryview(raw)
     key = index.keys[i]
-    rel = index.members[i]
-    where = [f"{index.path}: member {key}.{f}" for f in
-             (*(f"{fr}.{index.image_format}" for fr in FRAMES), "K.npy", "meta.json")]
-    parts = [view[o:o + s] for o, s in rel]
+    names = (*(f"{fr}.{index.image_format}" for fr in FRAMES), "K.npy", "meta.json")
+    where = [f"{index.path}: member {key}.{n}" for n in names]
+    parts = [view[o:o + s] for o, s in index.members[i]]
     frames = [decode_image(parts[f], where[f]) for f in range(3)]
     if len({fr.shape for fr in frames}) != 1:
         raise UserError(f"{index.path}: sample {key!r}: frames differ in size")
-    out: dict[str, Any] = {"key": key}
-    for name, fr in zip(FRAMES, frames):
-        out[name] = _chw(fr)
-    out["K"] = torch.from_numpy(decode_K(parts[3], where[3]))
+    out: dict[str, Any] = {"key": key, **dict(zip(FRAMES, frames))}
+    out["K"] = decode_K(parts[3], where[3])
     out["meta"] = decode_meta(parts[4], where[4])
+    return out
+
+
+def decode_sample(raw: bytes, index: ShardIndex, i: int) -> dict[str, Any]:
+    """Decode sample ``i`` from :func:`read_raw`'s bytes for training.
+
+    Returns ``key`` (str), ``prev``/``cur``/``next`` uint8 torch tensors (3, H, W) RGB (divide by
+    255 for [0, 1]; converting on the accelerator is cheaper), ``K`` float32 (3, 3) tensor, ``meta``.
+    """
+    out = decode_sample_numpy(raw, index, i)
+    for name in FRAMES:
+        out[name] = _chw(out[name])
+    out["K"] = torch.from_numpy(out["K"])
     return out

@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 from typing import Any, Iterator
 
-import numpy as np
-
 from jdof_pipe.cache.entry import Entry
 
 
@@ -18,13 +16,10 @@ def shard_list(entry: Entry) -> list[dict[str, Any]]:
 
 def iter_part_frames(entry: Entry, part: str) -> Iterator[dict[str, Any]]:
     """Samples of one shard part as numpy: ``key``, ``prev``/``cur``/``next`` (H, W, 3) uint8 RGB, ``K`` (3, 3)."""
-    from jdof_pipe.data.decode import ShardFiles, decode_sample, index_shard, read_raw
+    from jdof_pipe.data.decode import ShardFiles, decode_sample_numpy, index_shard, read_raw
 
     row = next(r for r in shard_list(entry) if r["part"] == part)
     index = index_shard(row["path"], row["count"])
     with ShardFiles([row["path"]]) as files:
         for i in range(len(index)):
-            s = decode_sample(read_raw(files.fd(0), index, i), index, i)
-            out = {k: np.ascontiguousarray(s[k].numpy().transpose(1, 2, 0)) for k in ("prev", "cur", "next")}
-            out.update(key=s["key"], K=s["K"].numpy(), meta=s["meta"])
-            yield out
+            yield decode_sample_numpy(read_raw(files.fd(0), index, i), index, i)

@@ -8,7 +8,8 @@ Order of one epoch (all pure functions of ``(seed, epoch)``, no global state):
    policy for ``N % world_size != 0``:
 
    * ``"pad"`` (default): every rank gets ``ceil(N / world_size)``; the permutation is extended by
-     repeating its first ``(-N) % world_size`` entries, and those repeats carry ``padded=True``.
+     repeating its first ``(-N) % world_size`` entries (cyclically if N < world_size), and those
+     repeats carry ``padded=True``.
      Every sample is yielded at least once, the padded few twice; DDP gets equal step counts.
    * ``"drop_last"``: every rank gets ``N // world_size``; the last ``N % world_size`` entries of
      the permutation (different samples each epoch) are skipped; :func:`dropped_samples` names them.
@@ -16,8 +17,13 @@ Order of one epoch (all pure functions of ``(seed, epoch)``, no global state):
 
 3. a rank's list, from position ``start`` (resume), is cut into chunks of ``batch_size`` dealt
    round-robin to the DataLoader workers (:func:`worker_positions`). A ``DataLoader`` with the same
-   ``batch_size`` collects batches from its workers in exactly that round-robin order, so the batches
-   it returns follow the rank's list and a resumed run continues the same order.
+   ``batch_size`` (and its default ``in_order=True``) collects batches from its workers in exactly
+   that round-robin order, so the batches it returns follow the rank's list and a resumed run
+   continues the same order.
+
+The shuffle is global (any sample may follow any other), so every worker reads every shard by
+byte offset (one ``pread`` per sample, see :mod:`jdof_pipe.data.decode`); shards are not split
+between ranks or workers.
 
 Samples are dicts: ``key``, ``prev``/``cur``/``next`` uint8 (3, H, W) RGB tensors, ``K`` float32
 (3, 3), ``meta``, plus ``index`` (global sample number), ``pos`` (position in the rank's epoch list)
@@ -27,6 +33,7 @@ applied in order after decoding.
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
@@ -44,6 +51,8 @@ Step = Callable[[Iterator[Sample]], Iterator[Sample]]
 
 def epoch_order(num_samples: int, seed: int, epoch: int, shuffle: bool = True) -> np.ndarray:
     """The epoch's global order: (N,) int64 sample numbers."""
+    if int(seed) < 0 or int(epoch) < 0:
+        raise UserError(f"seed and epoch must be >= 0, got seed={seed}, epoch={epoch}")
     if not shuffle:
         return np.arange(num_samples, dtype=np.int64)
     return np.random.default_rng([int(seed), int(epoch)]).permutation(num_samples).astype(np.int64)
@@ -136,7 +145,8 @@ class TripletStream(IterableDataset):
     the same ``batch_size`` and ``persistent_workers=False`` (workers must see ``set_epoch``).
     Resume: save ``state_dict(consumed=n)`` (n = samples of this epoch the trainer has consumed on
     this rank, e.g. ``batch["pos"][-1] + 1``; in-process iteration counts by itself) and restore
-    it with ``load_state_dict``: the next iteration yields exactly the rest of that epoch.
+    it with ``load_state_dict``: the next iteration yields exactly the rest of that epoch. Under
+    ``pad`` and ``drop_last`` every rank consumes the same count, so rank 0's state fits all ranks.
     """
 
     def __init__(
@@ -192,10 +202,11 @@ class TripletStream(IterableDataset):
 
     def state_dict(self, consumed: int | None = None) -> dict[str, Any]:
         """Where this rank stands: epoch and samples consumed (default: counted in-process)."""
-        return {"epoch": self.epoch, "consumed": int(max(self.start, self.consumed) if consumed is None
-                                                     else consumed),
-                "seed": self.seed, "num_samples": len(self.table), "world_size": self.world_size,
-                "rank": self.rank, "policy": self.policy, "shuffle": self.shuffle}
+        if consumed is None:
+            consumed = max(self.start, self.consumed)
+        return {"epoch": self.epoch, "consumed": int(consumed), "seed": self.seed,
+                "num_samples": len(self.table), "world_size": self.world_size, "rank": self.rank,
+                "policy": self.policy, "shuffle": self.shuffle}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Resume: the next iteration yields the rest of ``state``'s epoch, in the same order."""
@@ -216,7 +227,7 @@ def npz_lookup(paths: Iterable[str | Path]) -> dict[str, tuple[str, str]]:
         try:
             with np.load(p, allow_pickle=False) as z:
                 names = list(z.files)
-        except (OSError, ValueError, EOFError) as e:
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
             raise UserError(f"{p}: not a readable npz: {e}") from None
         for name in names:
             if name in out:
@@ -244,7 +255,7 @@ def join_npz(
                 if path not in open_files:
                     open_files[path] = np.load(path, allow_pickle=False)
                 arr = open_files[path][name]
-            except (OSError, ValueError, KeyError, EOFError) as e:
+            except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
                 raise UserError(f"{path}: cannot read array {name!r} for sample {key!r}: {e}") from None
             hw = tuple(s["cur"].shape[-2:])
             if arr.dtype != np.uint8 or arr.shape != hw:

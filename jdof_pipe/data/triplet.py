@@ -17,21 +17,21 @@ from jdof_pipe.data.kitti_raw import date_dir, drive_dir, find_image, kitti_intr
 from jdof_pipe.data.splits import SplitEntry
 from jdof_pipe.errors import UserError
 
-_KEY = re.compile(r"[A-Za-z0-9_.-]+")
+_KEY = re.compile(r"[A-Za-z0-9_-]{1,80}")
 
 
 def sanitize_key(s: str) -> str:
     """Return ``s`` if it is a safe sample key, else raise UserError (never rewrites).
 
-    Safe: non-empty, only ``[A-Za-z0-9_.-]``, no ``..``, not starting with ``.``; hence no path
-    separator and no absolute path. (Keys this module makes hold no ``.`` at all, which
-    webdataset would read as the start of an extension.)
+    Safe: 1-80 characters of ``[A-Za-z0-9_-]``: hence no ``..``, no path separator, no absolute
+    path, and no ``.``, which webdataset would read as the start of an extension (the same rule
+    as the shard writer's ``jdof_pipe.data.shardfmt.validate_key``).
     """
     if not isinstance(s, str) or not s:
         raise UserError(f"sample key must be a non-empty string, got {s!r}")
     if not _KEY.fullmatch(s) or ".." in s or s.startswith("."):
         raise UserError(
-            f"unsafe sample key {s!r}: only [A-Za-z0-9_.-], no '..', no leading '.', no path separators"
+            f"unsafe sample key {s!r}: only 1-80 characters of [A-Za-z0-9_-] (no dots, no path separators)"
         )
     return s
 

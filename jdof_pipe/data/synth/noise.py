@@ -42,9 +42,10 @@ def hash_u32(seed: int, *ints: np.ndarray | int) -> np.ndarray:
     """Hash integer lattice coordinates (any int arrays, negative allowed) to uint32 ``(...)``."""
     shape = np.broadcast_shapes(*(np.shape(a) for a in ints)) if ints else ()
     h = np.full(shape, _mix_int(int(seed)), dtype=np.uint32)
-    for a in ints:
-        a32 = (np.asarray(a, dtype=np.int64) & 0xFFFFFFFF).astype(np.uint32)
-        h = _mix(h ^ (a32 * _M1))
+    with np.errstate(over="ignore"):  # wrap-around is the point (numpy scalars would warn)
+        for a in ints:
+            a32 = (np.asarray(a, dtype=np.int64) & 0xFFFFFFFF).astype(np.uint32)
+            h = _mix(h ^ (a32 * _M1))
     return h
 
 
