@@ -61,3 +61,13 @@ def test_real_flow_sample_and_png(real_data: Path, tmp_path: Path) -> None:
     flow2, valid2 = read_flow_png(tmp_path / "again.png")
     np.testing.assert_array_equal(flow2, flow)
     np.testing.assert_array_equal(valid2, valid)
+
+
+def test_png_writers_leave_no_temp_files(tmp_path) -> None:
+    import numpy as np
+
+    from jdof_pipe.data.kitti_png import write_depth_png, write_flow_png
+
+    write_flow_png(tmp_path / "f.png", np.zeros((4, 5, 2), np.float32))
+    write_depth_png(tmp_path / "d.png", np.ones((4, 5), np.float32))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.png", "f.png"]

@@ -12,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from jdof_pipe.atomic import commit, temp_path
+from jdof_pipe.atomic import write_bytes
 from jdof_pipe.errors import UserError
 
 
@@ -29,14 +29,10 @@ def _imread16(path: Path, flags: int) -> np.ndarray:
 
 
 def _imwrite(path: Path, img: np.ndarray) -> None:
-    path = Path(path)
-    tmp = temp_path(path).with_suffix(".png")
-    try:
-        if not cv2.imwrite(str(tmp), img):
-            raise OSError(f"cv2 could not write {tmp}")
-        commit(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    ok, buf = cv2.imencode(".png", img)
+    if not ok:
+        raise OSError(f"cv2 could not encode {path}")
+    write_bytes(Path(path), buf.tobytes())
 
 
 def read_flow_png(path: str | Path) -> tuple[np.ndarray, np.ndarray]:

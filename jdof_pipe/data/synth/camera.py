@@ -75,9 +75,9 @@ class EgoMotion:
                height: float) -> "EgoMotion":
         v_mean = rng.uniform(*speed)
         return EgoMotion(
-            s0=0.0, v_mean=v_mean, v_amp=rng.uniform(0.0, 0.35) * v_mean,
+            s0=0.0, v_mean=v_mean, v_amp=rng.uniform(0.12, 0.35) * v_mean,
             v_omega=2 * np.pi / (max(duration, 0.1) * rng.uniform(0.8, 2.5)), v_phase=rng.uniform(0, 2 * np.pi),
-            lane=lane, d_amp=rng.uniform(0.0, 0.35), d_omega=2 * np.pi / rng.uniform(2.0, 6.0),
+            lane=lane, d_amp=rng.uniform(0.0, 0.3), d_omega=2 * np.pi / rng.uniform(3.0, 8.0),
             d_phase=rng.uniform(0, 2 * np.pi), pitch0=rng.uniform(-0.01, 0.01),
             pitch_amp=rng.uniform(0.0, 0.005), roll_amp=rng.uniform(0.0, 0.003),
             body_omega=2 * np.pi / rng.uniform(0.7, 1.5), height=height,

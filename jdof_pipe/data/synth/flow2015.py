@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jdof_pipe.data.kitti_png import write_flow_png
+from jdof_pipe.data.kitti_png import encode_flow_png
 from jdof_pipe.data.synth import velodyne
 from jdof_pipe.data.synth.flow import gt_flow
 from jdof_pipe.data.synth.render import render
@@ -44,8 +44,9 @@ def write_pair(sink: Sink, scene: Scene, index: int, opts: WriteOptions, rng: np
     write_png(sink(f"{prefix}/image_2/{name}_10.png"), f0.rgb)
     write_png(sink(f"{prefix}/image_2/{name}_11.png"), f1.rgb)
     gt = gt_flow(scene, 0, f0)
-    write_flow_png(sink(f"{prefix}/flow_occ/{name}_10.png"), gt.flow, flow_valid(gt, True, opts.flow_sky))
-    write_flow_png(sink(f"{prefix}/flow_noc/{name}_10.png"), gt.flow, flow_valid(gt, False, opts.flow_sky))
+    for folder, occluded in (("flow_occ", True), ("flow_noc", False)):
+        encoded = encode_flow_png(gt.flow, flow_valid(gt, occluded, opts.flow_sky))
+        write_png(sink(f"{prefix}/{folder}/{name}_10.png"), encoded, bgr=True)
     write_png(sink(f"{prefix}/obj_map/{name}_10.png"), moving_object_map(scene, f0.obj))
     text = velodyne.calib_texts(scene.K, scene.width, scene.height, opts.one_based)["calib_cam_to_cam.txt"]
     sink(f"{prefix}/calib_cam_to_cam/{name}.txt").write_text(text, encoding="utf-8")

@@ -58,15 +58,34 @@ def _fade(t: np.ndarray) -> np.ndarray:
     return t * t * (3.0 - 2.0 * t)
 
 
+_P = (np.uint32(0x9E3779B1), np.uint32(0x85EBCA77), np.uint32(0xC2B2AE3D))
+_S8 = np.uint32(8)
+
+
+def _lattice(c: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Floor of ``c``, its fraction (faded, float32) and the hashed lattice terms of the floor
+    and floor + 1 along ``axis``."""
+    f = np.floor(c)
+    i = (f.astype(np.int64) & 0xFFFFFFFF).astype(np.uint32)
+    with np.errstate(over="ignore"):
+        a0 = i * _P[axis]
+        a1 = a0 + _P[axis]
+    return _fade((c - f).astype(np.float32)), a0, a1
+
+
+def _corner(h: np.ndarray) -> np.ndarray:
+    """Lattice term xor -> uniform float32 in [0, 1)."""
+    with np.errstate(over="ignore"):
+        return (_mix(h) >> _S8).astype(np.float32) * np.float32(2.0**-24)
+
+
 def value_noise2(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
     """Smooth 2D value noise in [-1, 1] with unit lattice spacing (float32)."""
-    fx, fy = np.floor(x), np.floor(y)
-    ix, iy = fx.astype(np.int64), fy.astype(np.int64)
-    tx, ty = _fade((x - fx).astype(np.float32)), _fade((y - fy).astype(np.float32))
-    h00 = hash01(seed, ix, iy).astype(np.float32)
-    h10 = hash01(seed, ix + 1, iy).astype(np.float32)
-    h01 = hash01(seed, ix, iy + 1).astype(np.float32)
-    h11 = hash01(seed, ix + 1, iy + 1).astype(np.float32)
+    tx, x0, x1 = _lattice(x, 0)
+    ty, y0, y1 = _lattice(y, 1)
+    s = np.uint32(_mix_int(seed))
+    y0, y1 = y0 ^ s, y1 ^ s
+    h00, h10, h01, h11 = _corner(x0 ^ y0), _corner(x1 ^ y0), _corner(x0 ^ y1), _corner(x1 ^ y1)
     a = h00 + (h10 - h00) * tx
     b = h01 + (h11 - h01) * tx
     return (a + (b - a) * ty) * 2.0 - 1.0
@@ -74,17 +93,14 @@ def value_noise2(x: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
 
 def value_noise3(x: np.ndarray, y: np.ndarray, z: np.ndarray, seed: int) -> np.ndarray:
     """Smooth 3D value noise in [-1, 1] with unit lattice spacing (float32)."""
-    fl = [np.floor(c) for c in (x, y, z)]
-    i = [f.astype(np.int64) for f in fl]
-    t = [_fade((c - f).astype(np.float32)) for c, f in zip((x, y, z), fl)]
-    out = np.zeros(np.broadcast_shapes(np.shape(x), np.shape(y), np.shape(z)), dtype=np.float32)
-    for dx in (0, 1):
-        wx = t[0] if dx else 1.0 - t[0]
-        for dy in (0, 1):
-            wy = t[1] if dy else 1.0 - t[1]
-            for dz in (0, 1):
-                wz = t[2] if dz else 1.0 - t[2]
-                out += wx * wy * wz * hash01(seed, i[0] + dx, i[1] + dy, i[2] + dz).astype(np.float32)
+    (tx, x0, x1), (ty, y0, y1), (tz, z0, z1) = _lattice(x, 0), _lattice(y, 1), _lattice(z, 2)
+    s = np.uint32(_mix_int(seed))
+    z0, z1 = z0 ^ s, z1 ^ s
+    out = np.zeros(tx.shape, dtype=np.float32)
+    for xa, wx in ((x0, 1.0 - tx), (x1, tx)):
+        for ya, wy in ((y0, 1.0 - ty), (y1, ty)):
+            xy = xa ^ ya
+            out += wx * wy * ((1.0 - tz) * _corner(xy ^ z0) + tz * _corner(xy ^ z1))
     return out * 2.0 - 1.0
 
 

@@ -37,6 +37,14 @@ class Hits:
     def empty(n: int) -> "Hits":
         return Hits(np.full(n, np.inf), np.zeros(n, np.int8), np.zeros(n, np.int32), np.zeros(n, np.int8))
 
+    def groups(self) -> dict[tuple[int, int], np.ndarray]:
+        """Ray indices per ``(kind, index)`` surface, each ascending."""
+        key = self.kind.astype(np.int64) << 32 | self.index.astype(np.int64)
+        order = np.argsort(key, kind="stable")
+        uniq, starts = np.unique(key[order], return_index=True)
+        bounds = list(starts[1:]) + [len(order)]
+        return {(int(k >> 32), int(k & 0xFFFFFFFF)): order[a:b] for k, a, b in zip(uniq, starts, bounds)}
+
     def take(self, idx: np.ndarray | None, t: np.ndarray, kind: int, index: int,
              face: np.ndarray | int = 0) -> None:
         """Keep candidate depths ``t`` (aligned with ``idx``; None = all rays) where nearer."""
@@ -94,13 +102,23 @@ def _wall_roots(wall: Wall, road: Road, o: np.ndarray, dirs: np.ndarray) -> list
     return [np.minimum(t1, t2), np.maximum(t1, t2)]
 
 
+def nearest_offset(s: np.ndarray, xs: np.ndarray) -> np.ndarray:
+    """``s`` minus the nearest of the sorted positions ``xs (M,)`` (``inf`` when M = 0)."""
+    if len(xs) == 0:
+        return np.full(np.shape(s), np.inf)
+    if len(xs) == 1:
+        return s - xs[0]
+    j = np.clip(np.searchsorted(xs, s), 1, len(xs) - 1)
+    lo, hi = s - xs[j - 1], s - xs[j]
+    return np.where(np.abs(lo) < np.abs(hi), lo, hi)
+
+
 def _wall_valid(wall: Wall, layout: Layout, p: np.ndarray) -> np.ndarray:
     a, s, d = wall_coords(wall, layout.road, p)
     if wall.axis == "d":
         ok = (s >= wall.lo) & (s <= wall.hi)
         if wall.gaps and len(layout.intersections):
-            near = np.min(np.abs(s[:, None] - layout.intersections[None, :]), axis=1)
-            ok &= near >= layout.gap
+            ok &= np.abs(nearest_offset(s, layout.intersections)) >= layout.gap
     else:
         ok = (d >= wall.lo) & (d <= wall.hi) & (np.abs(s - wall.value) < 1.0)
     ok &= p[:, 1] <= 0.0

@@ -5,6 +5,8 @@ at ``+LANE_CENTRE``, oncoming traffic at ``-LANE_CENTRE``), parking lanes up to 
 then the sidewalk up to the facade at ``|d| = facade``. Intersections open both facades over
 ``|s - x| < gap``; a side street of length ``side_len`` is closed by two side walls (``s = x +- gap``)
 and a back wall. Poles and trees stand on the sidewalks. All heights are negative y (y is down).
+A curved street is a ring: road coordinates wrap half a turn (pi / k) away from the drive's middle,
+so drives are meant to stay much shorter than that (the stage caps the curvature at 0.05 1/m).
 """
 
 from __future__ import annotations
@@ -163,6 +165,8 @@ def sample_layout(rng: np.random.Generator, road: Road, s_lo: float, s_hi: float
     facade = (ROAD_HALF + float(rng.uniform(3.5, 5.0)), ROAD_HALF + float(rng.uniform(3.5, 5.0)))
     gap = float(rng.uniform(5.0, 7.0))
     side_len = float(rng.uniform(30.0, 50.0))
+    if not road.straight:  # side streets stay well short of the turn centre
+        side_len = min(side_len, 0.7 / abs(road.curvature) - max(facade))
     xs = _intersections(rng, s_lo, s_hi, crossing_ahead)
     poles, trunks, crowns = _street_furniture(rng, road, facade, xs, gap, s_lo, s_hi)
     return Layout(road=road, seed=seed, facade=facade, gap=gap, side_len=side_len, intersections=xs,

@@ -73,9 +73,13 @@ def car(q: np.ndarray, face: np.ndarray, cabin: np.ndarray, w1: np.ndarray, w2: 
     back = ends & (face == 4)
     out = mix(out, TAIL, np.where(back, lamp_x * pulse(c2, top_body - 0.28, top_body - 0.12, w2), 0.0))
     out = mix(out, PLATE, np.where(back, pulse(c1, -0.26, 0.26, w1) * pulse(c2, 0.44, 0.56, w2), 0.0))
-    glass_side = pulse(c2, top_body + 0.08, -cab_lo[:, 1] - 0.08, w2) * pulse(c1, cab_lo[:, 2] + 0.12, cab_hi[:, 2] - 0.12, w1)
-    glass_side *= 1.0 - pulse(c1, 0.5 * (cab_lo[:, 2] + cab_hi[:, 2]) - 0.06, 0.5 * (cab_lo[:, 2] + cab_hi[:, 2]) + 0.06, w1)
-    glass_end = pulse(c2, top_body + 0.06, -cab_lo[:, 1] - 0.08, w2) * pulse(c1, cab_lo[:, 0] + 0.12, cab_hi[:, 0] - 0.12, w1)
+    top_cab = -cab_lo[:, 1]
+    mid = 0.5 * (cab_lo[:, 2] + cab_hi[:, 2])
+    glass_side = pulse(c2, top_body + 0.08, top_cab - 0.08, w2) * \
+        pulse(c1, cab_lo[:, 2] + 0.12, cab_hi[:, 2] - 0.12, w1)
+    glass_side *= 1.0 - pulse(c1, mid - 0.06, mid + 0.06, w1)  # B pillar
+    glass_end = pulse(c2, top_body + 0.06, top_cab - 0.08, w2) * \
+        pulse(c1, cab_lo[:, 0] + 0.12, cab_hi[:, 0] - 0.12, w1)
     glass = np.where(axis == 0, glass_side, np.where(axis == 2, glass_end, 0.0)) * cabin
     reflect = fbm2(c1, c2, w, 77, [(1.2, 0.25), (0.3, 0.15)])
     out = mix(out, GLASS * (1.0 + reflect)[:, None], glass.astype(np.float32))

@@ -11,6 +11,7 @@ import numpy as np
 
 from jdof_pipe.data.synth import buildings
 from jdof_pipe.data.synth.noise import band, fbm2, fbm3, hash01, mix, pulse, pulse_train
+from jdof_pipe.data.synth.raycast import nearest_offset
 from jdof_pipe.data.synth.scene import LANE_EDGE, ROAD_HALF, Layout
 
 PAINT = np.array([0.86, 0.86, 0.82], dtype=np.float32)
@@ -21,22 +22,14 @@ GLASS = np.array([0.16, 0.20, 0.26], dtype=np.float32)
 FRAME = np.array([0.88, 0.88, 0.86], dtype=np.float32)
 
 
-def _nearest(s: np.ndarray, xs: np.ndarray) -> np.ndarray:
-    """``s`` relative to the nearest intersection (``inf`` when there is none)."""
-    if len(xs) == 0:
-        return np.full_like(s, np.inf)
-    rel = s[:, None] - xs[None, :]
-    return rel[np.arange(len(s)), np.argmin(np.abs(rel), axis=1)]
-
-
 def road(s: np.ndarray, d: np.ndarray, ws: np.ndarray, wd: np.ndarray, layout: Layout) -> np.ndarray:
     """Ground colour at road coordinates ``(s, d)``: lanes, parking lanes, kerb, paving, markings."""
     seed, gap = layout.seed, layout.gap
     w = np.maximum(ws, wd)
     ad = np.abs(d)
-    rel = _nearest(s, layout.intersections)
+    rel = nearest_offset(s, layout.intersections)
     in_gap = pulse(rel, -gap, gap, ws)
-    grain = fbm2(s, d, w, seed + 3, [(7.0, 0.05), (1.6, 0.05), (0.4, 0.06), (0.1, 0.07), (0.03, 0.08)])
+    grain = fbm2(s, d, w, seed + 3, [(7.0, 0.05), (1.6, 0.05), (0.4, 0.07), (0.1, 0.09), (0.03, 0.10)])
     asphalt = ASPHALT[None, :] * (1.0 + grain)[:, None]
     tile = 0.6
     tile_var = (hash01(seed + 4, np.floor(s / tile).astype(np.int64), np.floor(d / tile).astype(np.int64))

@@ -42,12 +42,15 @@ def shade(layout: Layout, cars: Cars, car_poses: np.ndarray, cam_to_world: np.nd
     fx, fy = float(K[0, 0]), float(K[1, 1])
     road = layout.road
 
+    groups = hits.groups()
+    empty = np.zeros(0, dtype=np.int64)
+
     def pts(idx: np.ndarray) -> np.ndarray:
         return o + hits.t[idx, None] * dirs[idx]
 
-    idx = np.flatnonzero(hits.kind == rc.SKY)
+    idx = groups.get((rc.SKY, 0), empty)
     out[idx] = tex_street.sky(dirs[idx], sky_seed)
-    idx = np.flatnonzero(hits.kind == rc.GROUND)
+    idx = groups.get((rc.GROUND, 0), empty)
     if idx.size:
         p, z, dv = pts(idx), hits.t[idx], dirs[idx]
         s, d = road.to_road(p[:, 0], p[:, 2])
@@ -55,7 +58,7 @@ def shade(layout: Layout, cars: Cars, car_poses: np.ndarray, cam_to_world: np.nd
         wd = footprint(z, dv, UP, road.normal(s), ex, ey, fx, fy)
         out[idx] = tex_street.road(s, d, ws, wd, layout)
     for j, wall in enumerate(layout.walls):
-        idx = np.flatnonzero((hits.kind == rc.WALL) & (hits.index == j))
+        idx = groups.get((rc.WALL, j), empty)
         if not idx.size:
             continue
         p, z, dv = pts(idx), hits.t[idx], dirs[idx]
@@ -71,7 +74,7 @@ def shade(layout: Layout, cars: Cars, car_poses: np.ndarray, cam_to_world: np.nd
         out[idx] = tex_street.facade(a, -p[:, 1], wa, wh, wall.seed, shade_k)
     for kind, items in ((rc.POLE, layout.poles), (rc.TRUNK, layout.trunks)):
         for j, (x, zc, _, _) in enumerate(items):
-            idx = np.flatnonzero((hits.kind == kind) & (hits.index == j))
+            idx = groups.get((kind, j), empty)
             if idx.size:
                 p = pts(idx) - np.array([x, 0.0, zc])
                 n = p * np.array([1.0, 0.0, 1.0])
@@ -80,7 +83,7 @@ def shade(layout: Layout, cars: Cars, car_poses: np.ndarray, cam_to_world: np.nd
                 seed = layout.seed + 7919 * (j + 1)
                 out[idx] = tex_street.pole(p, w, seed) if kind == rc.POLE else tex_street.trunk(p, w, seed)
     for j, (x, y, zc, r) in enumerate(layout.crowns):
-        idx = np.flatnonzero((hits.kind == rc.CROWN) & (hits.index == j))
+        idx = groups.get((rc.CROWN, j), empty)
         if idx.size:
             p = pts(idx) - np.array([x, y, zc])
             n = p / r

@@ -26,7 +26,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from jdof_pipe.data.kitti_png import write_depth_png, write_flow_png
+from jdof_pipe.data.kitti_png import encode_depth_png, encode_flow_png
 from jdof_pipe.data.synth import velodyne
 from jdof_pipe.data.synth.camera import offset_camera, relative_poses
 from jdof_pipe.data.synth.flow import FlowGT, gt_flow
@@ -54,9 +54,10 @@ def drive_folder(date: str, number: int) -> str:
     return f"{date}_drive_{number:04d}_sync"
 
 
-def write_png(path: Path, img: np.ndarray) -> None:
-    """8-bit RGB ``(H, W, 3)`` (written as cv2's BGR) or single-channel uint8/uint16 ``(H, W)``."""
-    out = img[:, :, ::-1] if img.ndim == 3 else img
+def write_png(path: Path, img: np.ndarray, bgr: bool = False) -> None:
+    """RGB ``(H, W, 3)`` (or already-BGR when ``bgr``, e.g. an encoded KITTI flow PNG) or
+    single-channel ``(H, W)``, uint8 or uint16. The PNG encoder is deterministic (same bytes)."""
+    out = img[:, :, ::-1] if img.ndim == 3 and not bgr else img
     if not cv2.imwrite(str(path), np.ascontiguousarray(out)):
         raise OSError(f"cv2 could not write {path}")
 
@@ -115,7 +116,8 @@ def write_drive(sink: Sink, scene: Scene, date: str, drive: str, opts: WriteOpti
         if opts.stereo:
             right = render(scene, i, offset_camera(scene.cam_to_world[i], offset), opts.noise, rng)
             write_png(sink(f"{base}/image_03/data/{name}.png"), right.rgb)
-        write_depth_png(sink(f"{base}/proj_depth/groundtruth/image_02/{name}.png"), png_depth(frame.depth))
+        depth_png = encode_depth_png(png_depth(frame.depth))
+        write_png(sink(f"{base}/proj_depth/groundtruth/image_02/{name}.png"), depth_png)
         write_png(sink(f"{base}/gt/obj/{name}.png"), frame.obj)
         points, _, _ = velodyne.scan(frame.depth, frame.rgb, scene.K, velo_to_pix, opts.beams, opts.max_range,
                                      opts.one_based)
@@ -123,7 +125,8 @@ def write_drive(sink: Sink, scene: Scene, date: str, drive: str, opts: WriteOpti
         n_points += len(points)
         if i + 1 < scene.frames:
             gt = gt_flow(scene, i, frame)
-            write_flow_png(sink(f"{base}/gt/flow/{name}.png"), gt.flow, flow_valid(gt, False, opts.flow_sky))
+            flow_png = encode_flow_png(gt.flow, flow_valid(gt, False, opts.flow_sky))
+            write_png(sink(f"{base}/gt/flow/{name}.png"), flow_png, bgr=True)
     stamps = _timestamps(date, scene.times)
     for folder in ("image_02", "velodyne_points") + (("image_03",) if opts.stereo else ()):
         sink(f"{base}/{folder}/timestamps.txt").write_text(stamps, encoding="utf-8")
