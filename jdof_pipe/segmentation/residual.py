@@ -1,0 +1,104 @@
+"""``segment_motion(mode="residual")``: remove the ego-motion, then segment what it cannot explain.
+
+The dominant motion is fitted with :func:`.egomotion.fit_egomotion` (RANSAC essential matrix on a
+grid of the mean-filtered flow). For every pixel the flow's end point ``x'`` is compared with the
+set of positions a *static* point could reach, the half line ``h + beta * g, beta >= 0`` (see
+:mod:`.egomotion`): the residual is the distance from ``x'`` to that half line, i.e. the distance
+to the epipolar line when ``x'`` moves away from the focus of expansion, and ``|x' - h|`` when it
+moves towards it, which no static point in front of the camera can do. So it sees
+
+* objects crossing the epipolar lines (crossing or turning cars, pedestrians crossing), and
+* objects moving towards the focus of expansion: cars that overtake or drive away faster than the
+  camera, the common case on a road,
+
+and it cannot see motion along the epipolar lines that looks like a static point at some other
+depth (oncoming cars, cars slower than the camera in the same direction): no two-frame flow method
+without depth can. Static depth edges (poles, trees) leave no residual, unlike ``paper`` mode.
+
+The residual is computed on the labelling grid from the flow itself (2x2 block means, not the
+mean-filtered flow, whose 15-px kernel would smear a moving object's residual over its
+surroundings). A pixel is moving when its residual exceeds both ``threshold`` px and ``ratio``
+times its parallax ``|x' - h|``: flow errors grow with the displacement (near road, low texture), and the
+relative test asks for a direction at least ``asin(ratio)`` off the epipolar line (24 degrees for
+0.4) or a motion towards the focus of expansion (ratio 1). A 5x5 majority vote (median filter of
+the decisions) removes speckle and keeps outlines where they are. Then 8-connected moving
+components and the static components are labelled, regions under the minimum area are dropped into their
+neighbours, then every static component becomes label 0 (one rigid motion, connected or not) and
+the moving ones 1..k by decreasing area.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from jdof_pipe.segmentation.egomotion import EgoMotion, fit_egomotion, guess_intrinsics
+from jdof_pipe.segmentation.fill import UNLABELLED, fill_unlabelled
+from jdof_pipe.segmentation.regions import (MAX_REGIONS, areas, components, drop_small, sort_by_area,
+                                            upsample)
+from jdof_pipe.segmentation.smooth import smooth_flow
+
+VOTE = 5  # majority filter (on the labelling grid) over the per-pixel moving / static decisions
+
+
+def residual_field(flow: np.ndarray, ego: EgoMotion, offset: float = 0.0,
+                   scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (px) from each flow end point to the positions static points can reach.
+
+    flow: ``(h, w, 2)`` float32 sampled at pixels ``x = offset + scale * j``, ``y = offset + scale * i``
+    of the image ``ego`` was fitted on (flow in that image's px). Returns ``(residual, parallax)``,
+    both ``(h, w)`` float32: the distance, and ``|x' - h|``, the flow left after removing the
+    rotation (the residual never exceeds it).
+    """
+    h, w = flow.shape[:2]
+    xs = (offset + scale * np.arange(w, dtype=np.float32))[None, :]
+    ys = (offset + scale * np.arange(h, dtype=np.float32))[:, None]
+    Hinf = (ego.K @ ego.R @ np.linalg.inv(ego.K)).astype(np.float32)
+    den = Hinf[2, 0] * xs + Hinf[2, 1] * ys + Hinf[2, 2]
+    hx = (Hinf[0, 0] * xs + Hinf[0, 1] * ys + Hinf[0, 2]) / den
+    hy = (Hinf[1, 0] * xs + Hinf[1, 1] * ys + Hinf[1, 2]) / den
+    ax = xs + flow[..., 0] - hx
+    ay = ys + flow[..., 1] - hy
+    kt = (ego.K @ ego.t).astype(np.float32)
+    tz = np.float32(ego.t[2])
+    gx = kt[0] - tz * hx
+    gy = kt[1] - tz * hy
+    gg = gx * gx + gy * gy
+    beta = (ax * gx + ay * gy) / np.maximum(gg, np.float32(1e-12))
+    beta = np.maximum(beta, np.float32(0.0))  # static points only move away from h along g
+    rx = ax - beta * gx
+    ry = ay - beta * gy
+    return np.sqrt(rx * rx + ry * ry), np.sqrt(ax * ax + ay * ay)
+
+
+def segment_residual(flow: np.ndarray, min_area: float, K: np.ndarray | None = None,
+                     kernels: tuple[int, ...] = (3, 5, 9), threshold: float = 1.0, ratio: float = 0.4,
+                     bridge: float = 8.0, block: int = 2) -> np.ndarray:
+    """Residual-mode labels for ``flow`` ``(H, W, 2)`` float32 -> ``(H, W)`` uint8 (module docstring).
+
+    min_area in px of this image; K ``(3, 3)`` or None (:func:`.egomotion.guess_intrinsics`).
+    """
+    h, w = flow.shape[:2]
+    K = guess_intrinsics(h, w) if K is None else np.asarray(K, np.float64)
+    smoothed = smooth_flow(flow, kernels)
+    ego = fit_egomotion(smoothed, K)
+    ph, pw = -h % block, -w % block
+    padded = cv2.copyMakeBorder(flow, 0, ph, 0, pw, cv2.BORDER_REPLICATE) if ph or pw else flow
+    coarse = cv2.resize(padded, ((w + pw) // block, (h + ph) // block), interpolation=cv2.INTER_AREA)
+    res, parallax = residual_field(coarse, ego, offset=(block - 1) / 2.0, scale=float(block))
+    moving = ((res > threshold) & (res > np.float32(ratio) * parallax)).astype(np.uint8) * np.uint8(255)
+    moving = cv2.medianBlur(moving, VOTE)
+    r = int(round(bridge / (2 * block)))
+    if r > 0:  # close small gaps inside a moving object (dark windows, flat panels)
+        moving = cv2.morphologyEx(moving, cv2.MORPH_CLOSE, cv2.getStructuringElement(
+            cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)), borderType=cv2.BORDER_REPLICATE)
+    half = MAX_REGIONS // 2
+    static_lab = components(cv2.bitwise_not(moving), max_regions=half)
+    moving_lab = components(moving, max_regions=MAX_REGIONS - half)
+    lab = static_lab.copy()
+    is_moving = moving_lab != UNLABELLED
+    lab[is_moving] = moving_lab[is_moving] + half  # static 0..126, moving 127..254
+    lab = fill_unlabelled(lab)  # components beyond the caps
+    lab, area = drop_small(lab, areas(lab), min_area / block**2)
+    lab, cropped = upsample(sort_by_area(lab, area, primary=np.arange(256) < half), block, (h, w))
+    return sort_by_area(lab, areas(lab), primary=np.arange(256) == 0) if cropped else lab

@@ -1,0 +1,54 @@
+"""``segment_motion`` on real KITTI flow: DIS flow of raw drive 0013, frames 1 -> 2.
+
+A black estate car overtakes on the right (it covers roughly x 830..1216, y 180..352 of the
+1216 x 352 crop). Its flow points left, towards the focus of expansion, while the static scene on
+the right streams to the right, so both modes must give it a dynamic region of its own.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from jdof_pipe.segmentation import region_stats, segment_motion
+from tests.test_segmentation import assert_valid_labels
+
+DRIVE = "kitti_raw/2011_09_26/2011_09_26_drive_0013_sync/image_02/data"
+CAR_BODY = (slice(220, 300), slice(900, 1100))  # rows, columns surely on the car
+
+
+def _crop(img: np.ndarray) -> np.ndarray:
+    """375 x 1242 -> 352 x 1216: keep the bottom rows and the centre columns (KITTI's usual crop)."""
+    h, w = img.shape[:2]
+    x0 = (w - 1216) // 2
+    return img[h - 352:, x0:x0 + 1216]
+
+
+@pytest.fixture(scope="module")
+def dis_flow(real_data: Path) -> np.ndarray:
+    frames = []
+    for name in ("0000000001.png", "0000000002.png"):
+        path = real_data / DRIVE / name
+        img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            pytest.skip(f"{path} is missing")
+        frames.append(np.ascontiguousarray(_crop(img)))
+    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+    return dis.calc(frames[0], frames[1], None)
+
+
+@pytest.mark.parametrize("mode", ["paper", "residual"])
+def test_overtaking_car_is_a_dynamic_region(dis_flow: np.ndarray, mode: str) -> None:
+    labels = segment_motion(dis_flow, mode=mode)
+    assert_valid_labels(labels, (352, 1216))
+    body = labels[CAR_BODY]
+    label = int(np.bincount(body.ravel()).argmax())
+    assert label > 0 and (body == label).mean() > 0.95
+    row = {r["region"]: r for r in region_stats(labels, dis_flow)}[label]
+    assert row["x0"] >= 608 and row["area"] >= 20000  # on the right half, and most of the car
+    assert row["mean_u"] < 0 < float(np.median(dis_flow[100:170, 700:1200, 0]))  # against the stream
+    if mode == "residual":  # the static scene (trees, poles) leaves no residual: few regions
+        assert labels.max() <= 3
