@@ -114,8 +114,10 @@ def stages_cmd(markdown: bool) -> None:
 
 def _register_subcommands() -> None:
     from jdof_pipe.cli.cache_cmd import cache
+    from jdof_pipe.cli.predict_cmd import predict
 
     cli.add_command(cache)
+    cli.add_command(predict)
 
 
 _register_subcommands()

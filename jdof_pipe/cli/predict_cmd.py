@@ -1,0 +1,53 @@
+"""``jdof-pipe predict``: depth and flow for images, folders or videos with a train checkpoint."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+DEFAULT_SIZE = (416, 128)
+
+
+@click.command("predict")
+@click.option("--checkpoint", "checkpoint", required=True, type=click.Path(dir_okay=False, path_type=Path),
+              help="A train checkpoint (the train stage's checkpoint.pt).")
+@click.argument("inputs", metavar="INPUT...", nargs=-1, required=True)
+@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path), help="Output folder.")
+@click.option("--batch-size", type=int, default=8, show_default=True, help="Frames per forward pass.")
+@click.option("--device", default="auto", show_default=True, help="auto (cuda when available), cpu, cuda or cuda:N.")
+@click.option("--width", type=int, default=None, help="Working width (default: the checkpoint's, else 416).")
+@click.option("--height", type=int, default=None, help="Working height (default: the checkpoint's, else 128).")
+@click.option("--flow/--no-flow", default=True, show_default=True, help="Also predict flow between consecutive frames.")
+def predict(checkpoint: Path, inputs: tuple[str, ...], out: Path, batch_size: int, device: str,
+            width: int | None, height: int | None, flow: bool) -> None:
+    """Predict depth (16-bit KITTI png + .npy) and flow to the next frame (KITTI flow png) for each
+    frame of INPUT... (images, folders of images, or video files), with a colour preview per frame.
+
+    Each folder or video is a sequence (its own sub-folder of --out); loose images form one
+    sequence in the order given. Depth from a monocular self-supervised net is relative (up to scale).
+    """
+    from tqdm import tqdm
+
+    from jdof_pipe.errors import UserError
+    from jdof_pipe.flow.device import resolve_device
+    from jdof_pipe.predict import DepthPredictor, FlowPredictor, load_nets
+    from jdof_pipe.predict.inputs import collect_inputs
+    from jdof_pipe.predict.run import predict_sequences
+
+    if (width is None) != (height is None):
+        raise UserError("predict: give --width and --height together")
+    if batch_size < 1:
+        raise UserError(f"predict: --batch-size must be >= 1, got {batch_size}")
+    sequences = collect_inputs(inputs)
+    dev = resolve_device(device, where="--device")
+    nets = load_nets(checkpoint, dev)
+    size = (width, height) if width is not None and height is not None else (nets.input_size or DEFAULT_SIZE)
+    depth = DepthPredictor(nets.depth, nets.config.min_depth, nets.config.max_depth, size, dev)
+    flow_fn = FlowPredictor(nets.flow, size, dev) if flow else None
+    total = sum(s.count for s in sequences)
+    with tqdm(total=total or None, desc="predict", unit="frame", file=sys.stderr, disable=None) as bar:
+        counts = predict_sequences(sequences, out, depth, flow_fn, batch_size, bar.update)
+    click.echo(f"wrote {counts.frames} depth maps and {counts.flows} flows to {out} "
+               f"(working size {size[0]}x{size[1]}, {dev})")
