@@ -110,3 +110,19 @@ def test_force_rebuilds_only_the_target(tmp_path: Path) -> None:
     run(man, REG, workers=1, echo=_quiet)
     reps = run(man, REG, ["total"], force=True, workers=1, echo=_quiet)
     assert [len(r.built) for r in reps] == [0, 1]
+
+
+def test_repair_rebuilds_only_the_damaged_part(tmp_path: Path) -> None:
+    man = _manifest(tmp_path)
+    run(man, REG, ["count"], workers=1, echo=_quiet)
+    entry = resolve(man, REG)["count"].entry
+    good = entry.file("numbers/001.json").read_bytes()
+    entry.file("numbers/003.json").write_text("garbage")
+    assert entry.repair() == ["003"]
+    assert entry.marker(FINAL) is None  # finalize read every part: it runs again
+    assert not entry.is_complete() and entry.done_parts() == {"000", "001", "002", "004"}
+    rep = run(man, REG, ["count"], workers=1, echo=_quiet)[0]
+    assert rep.built == ["003"] and rep.complete and entry.verify() == []
+    assert entry.file("numbers/001.json").read_bytes() == good
+    assert json.loads(entry.file("sum.json").read_text()) == {"sum": 10}
+    assert entry.repair() == []

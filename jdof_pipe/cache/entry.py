@@ -189,5 +189,27 @@ class Entry:
                     bad.append((str(path), "checksum mismatch"))
         return bad
 
+    def repair(self) -> list[str]:
+        """Forget every part with a missing or changed file (and the finalize step, which read them),
+        so that the next ``run`` rebuilds exactly those parts. Returns the parts dropped."""
+        bad_files = {path for path, _ in self.verify()}
+        dropped = []
+        for part in sorted(self.done_parts()) + [FINAL]:
+            marker = self.marker(part)
+            corrupt_marker = marker is None and self.marker_path(part).exists()
+            if corrupt_marker or any(str(self.path / rel) in bad_files for rel in (marker or {}).get("files", {})):
+                dropped.append(part)
+        if dropped:
+            with PartLock(self.path / ".locks" / "_meta.lock", blocking=True):
+                for part in dropped:
+                    self.drop_part(part)
+                if FINAL not in dropped:
+                    self.drop_part(FINAL)
+                meta = self.meta() or {}
+                meta.update(status="partial")
+                meta.pop("completed", None)
+                write_json(self.meta_path, meta)
+        return dropped
+
     def size_bytes(self) -> int:
         return sum(p.stat().st_size for p in self.path.rglob("*") if p.is_file())

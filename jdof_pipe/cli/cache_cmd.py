@@ -78,8 +78,13 @@ def show(ref: str, cache_root: Path | None) -> None:
 @click.option("-m", "--manifest", "manifest_path", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="Only the entries this manifest resolves to.")
 @cache_root_option
-def verify(manifest_path: Path | None, cache_root: Path | None) -> None:
-    """Re-hash every committed file; exit 1 naming each missing or changed file."""
+@click.option("--repair", is_flag=True, help="Forget the damaged parts so that `run` rebuilds only those.")
+def verify(manifest_path: Path | None, cache_root: Path | None, repair: bool) -> None:
+    """Re-hash every committed file; exit 1 naming each missing or changed file.
+
+    With --repair the parts holding bad files are marked missing (the entry becomes partial) and
+    the next `jdof-pipe run` rebuilds exactly them; the exit code is still 1 when anything was bad.
+    """
     if manifest_path is not None:
         from jdof_pipe.resolve import resolve
 
@@ -94,6 +99,11 @@ def verify(manifest_path: Path | None, cache_root: Path | None) -> None:
         bad += e.verify()
     for path, problem in bad:
         click.echo(f"BAD {path}: {problem}")
+    if repair and bad:
+        for e in entries:
+            dropped = e.repair()
+            if dropped:
+                click.echo(f"repaired {e.stage}/{e.key}: parts {', '.join(dropped)} will be rebuilt by `run`")
     click.echo(f"verified {len(entries)} entries, {n_files} files: {len(bad)} bad")
     if bad:
         sys.exit(1)
