@@ -59,6 +59,7 @@ class Resources:
 
     cpus: int = 1
     gpus: int = 0
+    nodes: int = 1  # a distributed stage's node count (srun + torchrun across nodes)
     mem: str = "4G"
     time: str = "01:00:00"
     partition: str | None = None
@@ -72,7 +73,7 @@ class Resources:
         out: dict[str, tuple[type, ...]] = {}
         for f in fields(cls):
             t = {"int": (int,), "str": (str,)}
-            base = "int" if f.name in ("cpus", "gpus", "num_shards", "max_concurrent") else "str"
+            base = "int" if f.name in ("cpus", "gpus", "nodes", "num_shards", "max_concurrent") else "str"
             out[f.name] = t[base]
         return out
 

@@ -39,7 +39,7 @@ def _entry(cache: Path) -> Entry:
 def test_help_lists_commands() -> None:
     res = _cli("--help")
     assert res.returncode == 0
-    for cmd in ("validate", "plan", "run", "cache", "stages"):
+    for cmd in ("validate", "plan", "run", "cache", "stages", "submit", "status", "predict"):
         assert f"  {cmd} " in res.stdout
 
 

@@ -115,9 +115,12 @@ def stages_cmd(markdown: bool) -> None:
 def _register_subcommands() -> None:
     from jdof_pipe.cli.cache_cmd import cache
     from jdof_pipe.cli.predict_cmd import predict
+    from jdof_pipe.cli.submit_cmd import status, submit
 
     cli.add_command(cache)
     cli.add_command(predict)
+    cli.add_command(submit)
+    cli.add_command(status)
 
 
 _register_subcommands()
