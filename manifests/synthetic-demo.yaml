@@ -7,7 +7,10 @@ datasets:
   synthetic: {format: synth}            # the synth stage's entry is a KITTI raw root
 stages:
   synth:
-    params: {width: 416, height: 128, drives: 4, frames_per_drive: 24, test_drives: 1, flow2015_pairs: 10}
+    # 6 short drives with oncoming, crossing (intersection 12-22 m beyond the last position) and lead
+    # traffic at city speeds: most moving cars move visibly in the flow (benchmarks/segment_iou.py)
+    params: {width: 416, height: 128, drives: 6, frames_per_drive: 16, test_drives: 1, flow2015_pairs: 10,
+             ego_speed: [4.0, 8.0], oncoming_cars: 3, lead_cars: 1, crossing_cars: 2, crossing_ahead: [12.0, 22.0]}
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
   shard:
     params: {dataset: synthetic, split: demo/train_files.txt, width: 416, height: 128, samples_per_shard: 16}

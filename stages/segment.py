@@ -2,7 +2,7 @@
 
 Inputs:    ``flow`` -> the ``flow`` stage's entry.
 Params:    ``mode`` (``paper``: the paper's edge-based segmentation; ``residual``: remove the dominant
-           ego-motion first), ``min_area`` (px at 352x1216, scaled with the image area), ``threshold``.
+           ego-motion first; ``hybrid``: both), ``min_area`` (px at 352x1216, scaled with the image area), ``threshold``.
 Outputs:   ``labels/<part>.npz``    one (H, W) uint8 label map per sample key: 0 = primary (static)
                                     region, 1..k dynamic regions, largest first
            ``regions/<part>.parquet`` and ``regions.parquet``: a row per region (key, shard, region,
@@ -18,7 +18,8 @@ import json
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
 
 PARAMS = {
-    "mode": Param("paper", str, "segmentation mode", choices=("paper", "residual")),
+    "mode": Param("paper", str, "segmentation mode (hybrid: paper regions plus residual-motion regions)",
+                  choices=("paper", "residual", "hybrid")),
     "min_area": Param(3000, int, "minimum region area in px at 352x1216 (scaled with the image area)", minimum=0),
     "threshold": Param(0.5, float, "flow-gradient threshold in px/px (3x3 Sobel / 8)", minimum=0),
 }
@@ -74,7 +75,7 @@ def _finalize(ctx: Context, w: PartWriter) -> None:
 
 
 STAGE = Stage(
-    name="segment", version="1", doc="optical-flow-based motion segmentation into label maps + regions.parquet",
+    name="segment", version="2", doc="optical-flow-based motion segmentation into label maps + regions.parquet",
     params=PARAMS, outputs=["labels/*.npz", "regions.parquet", "summary.json"], parts=_parts, run_part=_run_part,
     finalize=_finalize, inputs={"flow": "flow"}, resources=Resources(cpus=1, mem="4G", time="01:00:00"),
 )

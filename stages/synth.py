@@ -52,6 +52,9 @@ PARAMS = {
     "crossing_cars": Param(1, int, "cars crossing at the intersection ahead per scene", minimum=0),
     "ego_speed": Param([6.0, 12.0], list, "ego mean speed range [min, max] (m/s)", item=float),
     "car_speed": Param([4.0, 11.0], list, "moving cars' speed range [min, max] (m/s)", item=float),
+    "crossing_ahead": Param([15.0, 35.0], list, "distance of the crossing cars' intersection beyond the ego "
+                            "car's last position, range [min, max] (m; under about 12 m the next "
+                            "intersection is used)", item=float),
     "max_curvature": Param(0.01, float, "largest road curvature (1/m); a third of the drives are straight",
                            minimum=0.0),
     "camera_height": Param(1.65, float, "camera height above the road (m)", minimum=0.3),
@@ -91,6 +94,9 @@ def _validate(params: Mapping[str, Any], manifest: Any) -> None:
         v = params[key]
         if len(v) != 2 or not 0.0 <= float(v[0]) <= float(v[1]):
             raise UserError(f"{where(key)}: expected [min, max] with 0 <= min <= max, got {v!r}")
+    v = params["crossing_ahead"]
+    if len(v) != 2 or not 0.0 <= float(v[0]) <= float(v[1]):
+        raise UserError(f"{where('crossing_ahead')}: expected [min, max] with 0 <= min <= max, got {v!r}")
     if float(params["ego_speed"][0]) <= 0.0:
         raise UserError(f"{where('ego_speed')}: the ego car must move (min > 0), got {params['ego_speed']!r}")
     k = params["intrinsics"]
@@ -115,7 +121,8 @@ def scene_config(p: Mapping[str, Any], cityscapes: bool = False) -> SceneConfig:
         height=p["cityscapes_height"] if cityscapes else p["height"],
         intrinsics=cs.normalised_intrinsics() if cityscapes else tuple(float(v) for v in p["intrinsics"]),
         fps=cs.FPS if cityscapes else float(p["fps"]), ego_speed=_range(p, "ego_speed"),
-        car_speed=_range(p, "car_speed"), parked=p["parked_cars"], oncoming=p["oncoming_cars"],
+        car_speed=_range(p, "car_speed"), crossing_ahead=_range(p, "crossing_ahead"), parked=p["parked_cars"],
+        oncoming=p["oncoming_cars"],
         lead=p["lead_cars"], crossing=p["crossing_cars"], max_curvature=float(p["max_curvature"]),
         camera_height=cs.CAMERA_HEIGHT if cityscapes else float(p["camera_height"]),
     )

@@ -116,9 +116,10 @@ def test_mean_filters_make_it_robust_to_noise(street: Scene) -> None:
     assert max(best_iou(raw, m)[1] for m in street.masks[:2]) < 0.5
 
 
-def _ring(gap: int, h: int = 176, w: int = 608) -> tuple[np.ndarray, np.ndarray]:
+def _ring(gap: int, h: int = 352, w: int = 1216) -> tuple[np.ndarray, np.ndarray]:
     """A 3 px outline (flow 30 px) around a box whose inside moves like the outside, with a
-    ``gap`` px opening in its top side; returns (flow, box mask)."""
+    ``gap`` px opening in its top side, at the paper's size (sizes unscaled); returns (flow, box
+    mask)."""
     flow = np.zeros((h, w, 2), np.float32)
     y0, y1, x0, x1 = 50, 130, 200, 360
     flow[y0:y1, x0:x1, 0] = 30.0
@@ -179,8 +180,8 @@ def test_odd_sizes_keep_the_invariants(street: Scene) -> None:
 @pytest.mark.parametrize("shape", [(4, 4), (5, 41), (17, 9)])
 def test_tiny_flows_keep_the_invariants(shape: tuple[int, int]) -> None:
     flow = np.random.default_rng(0).normal(0, 3, (*shape, 2)).astype(np.float32)
-    for block in (1, 2):
-        assert_valid_labels(segment_motion(flow, min_area=0, block=block), shape)
+    for block in (1, 2):  # scale=1: use the block as given (the default scales it to 1 this small)
+        assert_valid_labels(segment_motion(flow, min_area=0, block=block, scale=1), shape)
 
 
 def test_bad_input_is_a_user_error() -> None:

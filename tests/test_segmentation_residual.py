@@ -109,5 +109,5 @@ def test_min_area_applies(street: Scene) -> None:
 @pytest.mark.parametrize("shape", [(4, 4), (5, 41), (17, 9)])
 def test_tiny_and_incoherent_flows_keep_the_invariants(shape: tuple[int, int]) -> None:
     flow = np.random.default_rng(0).normal(0, 3, (*shape, 2)).astype(np.float32)
-    for block in (1, 2):
-        assert_valid_labels(segment_motion(flow, mode="residual", min_area=0, block=block), shape)
+    for block in (1, 2):  # scale=1: use the block as given (the default scales it to 1 this small)
+        assert_valid_labels(segment_motion(flow, mode="residual", min_area=0, block=block, scale=1), shape)

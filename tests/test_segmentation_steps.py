@@ -55,7 +55,7 @@ def test_step_edge_threshold_by_hand(step: float, split: bool) -> None:
     assert g.max() == pytest.approx(step / 9, rel=1e-4)
     from jdof_pipe.segmentation import segment_motion
 
-    labels = segment_motion(flow, min_area=0)
+    labels = segment_motion(flow, min_area=0, scale=1)  # the paper's kernels, unscaled at 160 px
     assert labels.max() == (1 if split else 0)
     if split:  # the larger side (right) is label 0; the boundary sits on the step
         assert (labels[:, :62] == 1).all() and (labels[:, 66:] == 0).all()

@@ -15,10 +15,10 @@ and it cannot see motion along the epipolar lines that looks like a static point
 depth (oncoming cars, cars slower than the camera in the same direction): no two-frame flow method
 without depth can. Static depth edges (poles, trees) leave no residual, unlike ``paper`` mode.
 
-The residual is computed on the labelling grid from the flow itself (2x2 block means, not the
-mean-filtered flow, whose 15-px kernel would smear a moving object's residual over its
-surroundings). A pixel is moving when its residual exceeds both ``threshold`` px and ``ratio``
-times its parallax ``|x' - h|``: flow errors grow with the displacement (near road, low texture), and the
+The residual is computed on the labelling grid from the flow itself (block means: 2x2 at the
+paper's size, per pixel below about 900 px width; not the mean-filtered flow, whose 15-px kernel
+would smear a moving object's residual over its surroundings). A pixel is moving when its
+residual exceeds both ``threshold`` px and ``ratio`` times its parallax ``|x' - h|``: flow errors grow with the displacement (near road, low texture), and the
 relative test asks for a direction at least ``asin(ratio)`` off the epipolar line (24 degrees for
 0.4) or a motion towards the focus of expansion (ratio 1). A 5x5 majority vote (median filter of
 the decisions) removes speckle and keeps outlines where they are. Then 8-connected moving
@@ -76,7 +76,8 @@ def segment_residual(flow: np.ndarray, min_area: float, K: np.ndarray | None = N
                      bridge: float = 8.0, block: int = 2) -> np.ndarray:
     """Residual-mode labels for ``flow`` ``(H, W, 2)`` float32 -> ``(H, W)`` uint8 (module docstring).
 
-    min_area in px of this image; K ``(3, 3)`` or None (:func:`.egomotion.guess_intrinsics`).
+    min_area in px of this image; K ``(3, 3)`` or None (:func:`.egomotion.guess_intrinsics`);
+    kernels, bridge and block in px of this image (``segment_motion`` passes them already scaled).
     """
     h, w = flow.shape[:2]
     K = guess_intrinsics(h, w) if K is None else np.asarray(K, np.float64)

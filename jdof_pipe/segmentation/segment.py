@@ -12,7 +12,13 @@ changes faster than the threshold.
 scene point could do under the fitted camera motion is segmented; see there for what it can and
 cannot see.
 
-The minimum area is given in px at the paper's 352 x 1216 and scaled by the image area.
+``mode="hybrid"`` is the union (:mod:`.hybrid`): the paper's regions plus the residual mode's
+moving regions where the paper saw nothing.
+
+Sizes: the minimum area is given in px at the paper's 352 x 1216 and scaled by the image area;
+the mean-filter kernels, the bridged outline gap and the labelling block are given in px at the
+paper's width 1216 and scaled by ``W / 1216`` (:mod:`.scale`: at 416 px the kernels are 1, 1, 3
+and labelling is per pixel), so the edge threshold in px/px means the same at every size.
 """
 
 from __future__ import annotations
@@ -23,12 +29,13 @@ import numpy as np
 from jdof_pipe.errors import UserError
 from jdof_pipe.segmentation.edges import core_mask
 from jdof_pipe.segmentation.regions import label_regions
+from jdof_pipe.segmentation.scale import scale_block, scale_kernels, width_scale
 from jdof_pipe.segmentation.smooth import PAPER_KERNELS, smooth_flow
 from jdof_pipe.segmentation.workspace import workspace
 
 REFERENCE_SHAPE = (352, 1216)
 PAPER_MIN_AREA = 3000
-MODES = ("paper", "residual")
+MODES = ("paper", "residual", "hybrid")
 
 
 def effective_min_area(shape: tuple[int, ...], min_area: float | None = None) -> float:
@@ -57,30 +64,43 @@ def _check(flow: np.ndarray, mode: str, min_area: float | None, threshold: float
 def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None = None,
                    threshold: float = 0.5, *, kernels: tuple[int, ...] = PAPER_KERNELS,
                    bridge: float = 8.0, block: int = 2, K: np.ndarray | None = None,
-                   residual_threshold: float = 1.0, residual_ratio: float = 0.4) -> np.ndarray:
+                   residual_threshold: float = 1.0, residual_ratio: float = 0.4,
+                   scale: float | None = None) -> np.ndarray:
     """Segment a flow field into motion regions.
 
     flow: ``(H, W, 2)`` float32, (u, v) in px. Returns ``(H, W)`` uint8 labels 0..k (k <= 254),
     1..k by decreasing area. Label 0 is the primary (static) region: in ``paper`` mode the largest
-    region, in ``residual`` mode every pixel the fitted ego-motion explains (connected or not).
+    region, in ``residual`` mode every pixel the fitted ego-motion explains (connected or not), in
+    ``hybrid`` mode the paper's, less the residual moving regions added.
     Every pixel has a label: outline pixels join their nearest region, regions under the minimum
     area merge into the neighbour they share the longest border with.
 
-    mode: ``"paper"`` or ``"residual"`` (module docstring). min_area: px at 352 x 1216, None = 3000,
-    scaled by ``H * W / (352 * 1216)``. threshold: flow-gradient threshold in px/px (3x3 Sobel / 8)
-    in ``paper`` mode. kernels: the mean-filter sizes. bridge: outline gaps up to about this many px
-    are closed. block: the labelling grid (2 = 2x2 blocks; 1 = per pixel, slower). K: ``(3, 3)``
+    mode: ``"paper"``, ``"residual"`` or ``"hybrid"`` (module docstring). min_area: px at 352 x 1216,
+    None = 3000, scaled by ``H * W / (352 * 1216)``. threshold: flow-gradient threshold in px/px
+    (3x3 Sobel / 8) in ``paper`` mode. kernels: the mean-filter sizes, bridge: outline gaps up to
+    about this many px are closed, block: the labelling grid (2 = 2x2 blocks; 1 = per pixel), all
+    three in px of a 1216 px wide image, scaled by ``scale`` (None = ``W / 1216``; 1 = use them
+    as given). K: ``(3, 3)``
     intrinsics at this resolution for ``residual`` mode (None: a KITTI-like guess from the size).
     residual_threshold, residual_ratio: ``residual`` mode calls a pixel moving when the flow no
     static point explains exceeds this many px and this fraction of the rotation-free flow.
     """
     flow = _check(flow, mode, min_area, threshold)
     area = effective_min_area(flow.shape, min_area)
-    if mode == "residual":
+    s = width_scale(flow.shape[1]) if scale is None else float(scale)
+    kernels, bridge, block = scale_kernels(tuple(kernels), s), bridge * s, scale_block(block, s)
+    if mode != "paper":
         from jdof_pipe.segmentation.residual import segment_residual
 
-        return segment_residual(flow, area, K=K, kernels=kernels, threshold=residual_threshold,
-                                ratio=residual_ratio, bridge=bridge, block=block)
+        moving = segment_residual(flow, area, K=K, kernels=kernels, threshold=residual_threshold,
+                                  ratio=residual_ratio, bridge=bridge, block=block)
+        if mode == "residual":
+            return moving
     ws = workspace(*flow.shape[:2])
     core = core_mask(smooth_flow(flow, kernels, out=ws.smoothed), threshold, ws)
-    return label_regions(core, area, bridge=bridge, block=block)
+    labels = label_regions(core, area, bridge=bridge, block=block)
+    if mode == "hybrid":
+        from jdof_pipe.segmentation.hybrid import combine
+
+        return combine(labels, moving, area)
+    return labels

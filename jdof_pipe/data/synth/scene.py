@@ -33,6 +33,7 @@ class SceneConfig:
     fps: float
     ego_speed: tuple[float, float]
     car_speed: tuple[float, float]
+    crossing_ahead: tuple[float, float]
     parked: int
     oncoming: int
     lead: int
@@ -184,7 +185,7 @@ def sample_scene(rng: np.random.Generator, cfg: SceneConfig, frames: int, hood: 
     ego = EgoMotion.sample(rng, cfg.ego_speed, duration, LANE_CENTRE, cfg.camera_height)
     s_end = float(ego.s(duration))
     road = Road(curvature=k, s_ref=0.5 * s_end)
-    ahead = s_end + float(rng.uniform(15.0, 35.0)) if cfg.crossing > 0 else None
+    ahead = s_end + float(rng.uniform(*cfg.crossing_ahead)) if cfg.crossing > 0 else None
     layout = sample_layout(rng, road, -30.0, s_end + 150.0, ahead)
     cam_to_world = ego.cam_to_world(road, times)
     cars = sample_cars(rng, layout, ego, times, cfg, cam_to_world if hood else None)

@@ -2,7 +2,8 @@
 
 Oncoming cars drive the left lane and pass the ego car at a random time; lead cars drive ahead in
 the ego lane at the ego speed plus a constant difference (never closer than ``MIN_GAP``); crossing
-cars drive through the intersection ahead, which the ego car never reaches. Moving cars are
+cars drive through the intersection ahead (``crossing_ahead`` m beyond the ego car's last
+position), which the ego car never reaches. Moving cars are
 re-sampled (up to ``TRIES`` times) until no two (nor one and the ego car) overlap in any frame.
 """
 

@@ -1,0 +1,108 @@
+"""Motion segmentation against the synthetic world's exact ground truth (issue 5's acceptance).
+
+A tiny world is built through the real ``synth`` stage with the demo manifest's car and ego
+parameters (fewer drives and frames); the demo manifest's segment mode is scored with
+``jdof_pipe.segmentation.evaluate`` on the exact GT flow and on OpenCV DIS flow.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from jdof_pipe.flow.dis import DisFlow
+from jdof_pipe.manifest import load_manifest
+from jdof_pipe.registry import Registry
+from jdof_pipe.resolve import resolve
+from jdof_pipe.runner import run
+from jdof_pipe.segmentation.evaluate import STATIC_TARGET, score_cars
+from jdof_pipe.segmentation.gt_motion import independent_motion, static_flow
+from jdof_pipe.segmentation.synth_frames import synth_frames
+from jdof_pipe.segmentation.synth_score import Tally, score_world
+
+DEMO = Path(__file__).resolve().parents[1] / "manifests/synthetic-demo.yaml"
+TINY = {"drives": 2, "frames_per_drive": 10, "test_drives": 1, "flow2015_pairs": 0, "cityscapes_sequences": 0}
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
+@pytest.fixture(scope="module")
+def demo() -> dict:
+    return yaml.safe_load(DEMO.read_text(encoding="utf-8"))
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory: pytest.TempPathFactory, demo: dict) -> Path:
+    """A tiny world with the demo's synth params (2 drives x 10 frames), built by the synth stage."""
+    tmp = tmp_path_factory.mktemp("segworld")
+    params = {**demo["stages"]["synth"]["params"], **TINY}
+    m = tmp / "m.yaml"
+    m.write_text(yaml.safe_dump({"seed": demo.get("seed", 0), "cache_root": "cache",
+                                 "stages": {"synth": {"params": params}}}))
+    reg = Registry.from_entry_points()
+    man = load_manifest(m, reg)
+    run(man, reg, ["synth"], workers=1, echo=_quiet)
+    return resolve(man, reg)["synth"].entry.path
+
+
+@pytest.fixture(scope="module")
+def scores(world: Path, demo: dict) -> dict[tuple[str, str], Tally]:
+    seg = demo["stages"]["segment"]["params"]
+    dis = DisFlow(demo["stages"].get("flow", {}).get("params", {}).get("dis_preset", "medium"))
+    sources = {"gt": lambda f: f.flow, "dis": lambda f: dis(f.rgb, f.rgb_next)}
+    modes = {"configured": {"mode": seg.get("mode", "paper"), "threshold": seg.get("threshold", 0.5)}}
+    return score_world(world, sources, modes, min_area=seg.get("min_area", 3000))
+
+
+def test_static_point_flow_reproduces_the_gt_flow_of_the_static_world(world: Path) -> None:
+    # K from P_rect_02, T from gt/poses.txt and the GT depth PNG give the GT flow of every static
+    # pixel (depth PNG quantisation: 1/256 m); moving cars differ by their own motion
+    for f in list(synth_frames(world, drives=1))[:3]:
+        static = (f.obj == 0) & (f.depth > 0) & f.valid
+        err = np.linalg.norm(static_flow(f.depth, f.T, f.K) - f.flow, axis=2)
+        assert static.mean() > 0.5 and np.percentile(err[static], 99) < 0.05
+        motion = independent_motion(f.flow, f.depth, f.T, f.K)
+        parked = [oid for oid, kind in f.kinds.items() if kind == "parked" and (f.obj == oid).sum() > 50]
+        assert all(np.median(motion[f.obj == oid]) < 0.05 for oid in parked)
+
+
+def test_qualifying_cars_are_the_visible_movers(world: Path) -> None:
+    qualified = unqualified = 0
+    for f in synth_frames(world, drives=1):
+        motion = independent_motion(f.flow, f.depth, f.T, f.K)
+        cars = score_cars(np.zeros(f.obj.shape, np.uint8), f.obj, f.moving, motion, f.valid, 3000, 2.0)
+        assert all(c.iou == 0.0 for c in cars)  # nothing segmented: every car scores 0
+        floor = 3000 * f.obj.size / (352 * 1216)
+        for c in cars:
+            seen = (f.obj == c.oid) & f.valid
+            assert c.area >= floor and c.visible == seen.sum()
+            assert c.motion == pytest.approx(float(np.median(motion[seen])) if c.visible else 0.0)
+            assert c.qualifies == (c.visible >= floor and c.visible >= 0.5 * c.area and c.motion >= 2.0)
+            qualified += c.qualifies
+            unqualified += not c.qualifies
+    assert qualified > 0 and unqualified > 0  # the criterion separates cars in this world
+
+
+def test_exact_gt_flow_finds_the_moving_cars(scores: dict[tuple[str, str], Tally]) -> None:
+    s = scores[("gt", "configured")].summary()
+    assert s["qualifying"] >= 20, s
+    assert s["mean_iou"] >= 0.6, s
+    assert s["kept"] >= STATIC_TARGET, s
+
+
+def test_dis_flow_keeps_the_static_background(scores: dict[tuple[str, str], Tally]) -> None:
+    s = scores[("dis", "configured")].summary()
+    assert s["kept"] >= STATIC_TARGET, s
+
+
+@pytest.mark.xfail(strict=True, reason="issue 5 acceptance not met: DIS 'medium' flow at 416x128 misses or "
+                   "smears most cars (mean IoU ~0.1; even thresholding |DIS - GT static flow| per pixel "
+                   "reaches only ~0.25); see benchmarks/segment_iou.py")
+def test_dis_flow_finds_the_moving_cars(scores: dict[tuple[str, str], Tally]) -> None:
+    s = scores[("dis", "configured")].summary()
+    assert s["mean_iou"] >= 0.6, s
