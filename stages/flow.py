@@ -1,8 +1,10 @@
 """Stage ``flow``: forward flow t -> t+1 of each triplet's centre frame, float16, one npz per shard.
 
-Inputs:    ``shards`` -> the ``shard`` stage's entry.
-Params:    ``source`` (``dis`` needs no training; ``checkpoint`` uses a FlowNet checkpoint, whose sha256
-           enters the cache key), ``dis_preset``, ``checkpoint``, ``batch_size``, ``device``.
+Inputs:    ``shards`` -> the ``shard`` stage's entry; with ``source: pretrain`` also ``flownet`` -> the
+           ``flow-pretrain`` stage's entry.
+Params:    ``source`` (``dis`` needs no training; ``checkpoint`` uses a FlowNet checkpoint file, whose
+           sha256 enters the cache key; ``pretrain`` the ``flow-pretrain`` stage's FlowNet),
+           ``dis_preset``, ``checkpoint``, ``batch_size``, ``device``.
 Outputs:   ``flow/<part>.npz``  one array per sample key, (H, W, 2) float16 pixels at the working size
            ``summary.json``     the source and the mean flow magnitude per part
 Resources: 1 cpu per part for DIS; a GPU for the checkpoint source on a cluster.
@@ -20,7 +22,8 @@ from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
 
 PARAMS = {
-    "source": Param("dis", str, "flow source: OpenCV DIS or a FlowNet checkpoint", choices=("dis", "checkpoint")),
+    "source": Param("dis", str, "flow source: OpenCV DIS, a FlowNet checkpoint file, or the flow-pretrain stage",
+                    choices=("dis", "checkpoint", "pretrain")),
     "dis_preset": Param("medium", str, "DIS preset", choices=("ultrafast", "fast", "medium")),
     "checkpoint": Param(None, (str, type(None)), "FlowNet checkpoint (.pt) for source: checkpoint "
                         "(its sha256 is keyed, not its path)", keyed=False),
@@ -46,6 +49,16 @@ def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
     return {"checkpoint_sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
 
 
+def p_is_net(params: Mapping[str, Any]) -> bool:
+    return params["source"] != "dis"
+
+
+def _inputs(params: Mapping[str, Any], manifest: Manifest) -> dict[str, str]:
+    if params["source"] == "pretrain":
+        return {"shards": "shard", "flownet": "flow-pretrain"}
+    return {"shards": "shard"}
+
+
 def _parts(ctx: Context) -> list[str]:
     from jdof_pipe.data.shard_entry import shard_list
 
@@ -54,6 +67,11 @@ def _parts(ctx: Context) -> list[str]:
 
 def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     import numpy as np
+
+    if p_is_net(ctx.params):
+        import torch
+
+        torch.set_num_threads(1)  # parts run in parallel processes: one thread each
 
     from jdof_pipe.data.shard_entry import iter_part_frames
     from jdof_pipe.npzio import save_npz
@@ -68,7 +86,8 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     else:
         from jdof_pipe.flow.checkpoint import CheckpointFlow
 
-        net = CheckpointFlow(_checkpoint_path(p, ctx.manifest), p["device"])
+        path = ctx.inputs["flownet"].file("flownet.pt") if p["source"] == "pretrain" else _checkpoint_path(p, ctx.manifest)
+        net = CheckpointFlow(path, p["device"])
         flows = net.flow_many(samples, p["batch_size"])
     save_npz(w.path(f"flow/{part}.npz"), {k: v.astype(np.float16) for k, v in flows.items()})
     mags = [float(np.linalg.norm(v, axis=-1).mean()) for v in flows.values()]
@@ -78,12 +97,13 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
 
 def _finalize(ctx: Context, w: PartWriter) -> None:
     stats = {p: json.loads(ctx.entry.file(f"stats/{p}.json").read_text()) for p in ctx.entry.parts()}
-    source = ctx.params["source"] if ctx.params["source"] == "dis" else f"checkpoint {ctx.params['checkpoint']}"
+    source = {"dis": f"dis {ctx.params['dis_preset']}", "pretrain": f"flow-pretrain {ctx.inputs.get('flownet')}",
+              "checkpoint": f"checkpoint {ctx.params['checkpoint']}"}[ctx.params["source"]]
     w.path("summary.json").write_text(json.dumps({"source": source, "parts": stats}, indent=1) + "\n")
 
 
 STAGE = Stage(
-    name="flow", version="1", doc="forward flow t -> t+1 of each triplet's centre frame (DIS or FlowNet)",
+    name="flow", version="2", doc="forward flow t -> t+1 of each triplet's centre frame (DIS or FlowNet)",
     params=PARAMS, outputs=["flow/*.npz", "summary.json"], parts=_parts, run_part=_run_part, finalize=_finalize,
-    inputs={"shards": "shard"}, key_extra=_key_extra, resources=Resources(cpus=1, mem="4G", time="01:00:00"),
+    inputs=_inputs, key_extra=_key_extra, resources=Resources(cpus=1, mem="4G", time="01:00:00"),
 )

@@ -1,0 +1,101 @@
+"""The self-supervised FlowNet warm-up loop (optional cold start of the motion masks, DESIGN §1).
+
+Each step runs the FlowNet once on ``2B`` stacked pairs, ``[t, t+1]`` then ``[t+1, t]``, so the
+forward and backward flows of the occlusion test come from the same call, and takes an Adam step
+on :func:`jdof_pipe.flow.pretrain_loss.warmup_loss`. The loop knows nothing of shards: it takes a
+function ``epoch -> batches``; :func:`shard_pairs` is that function for a ``shard`` entry (the
+streaming reader: seeded order, exact DDP x worker split). On CPU the same seed gives the same
+weights. Under an initialised ``torch.distributed`` pass a DDP-wrapped net; the stream splits
+samples by rank and ``pad`` gives every rank the same number of steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Iterator, Sequence
+
+import torch
+from torch import Tensor
+from torch.utils.data import DataLoader
+
+from jdof_pipe.flow.occlusion import A1, A2
+from jdof_pipe.flow.pretrain_loss import MAX_OCCLUDED, warmup_loss
+from jdof_pipe.losses.photometric import ALPHA
+
+Batch = tuple[Tensor, Tensor]  # frames t and t+1, (B, 3, H, W) uint8 RGB
+METRICS = ("epoch", "step", "samples", "loss", "photometric", "smoothness", "occluded", "mean_u", "mean_v")
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    """Optimisation settings (defaults for a run live in the ``flow-pretrain`` stage's params).
+
+    Adam at a constant ``lr``; ``max_steps`` (None: all epochs) caps the total number of steps;
+    ``smoothness`` weights the edge-aware term; the occlusion mask applies from step
+    ``occlusion_from`` on (before it, every in-image pixel counts) and only in images where it
+    covers at most ``max_occluded`` of the pixels; alpha, a1, a2 as DESIGN / UnFlow."""
+
+    epochs: int
+    lr: float
+    smoothness: float
+    max_steps: int | None = None
+    occlusion_from: int = 0
+    max_occluded: float = MAX_OCCLUDED
+    alpha: float = ALPHA
+    a1: float = A1
+    a2: float = A2
+
+
+def warmup_step(net: torch.nn.Module, optimizer: torch.optim.Optimizer, cur: Tensor, nxt: Tensor,
+                config: PretrainConfig, mask_occlusions: bool = True) -> dict[str, float]:
+    """One optimiser step on a batch: cur, nxt ``(B, 3, H, W)`` uint8 (or float in [0, 1]) on the
+    net's device. Returns the loss terms and the batch's mean forward flow ``mean_u``/``mean_v`` (px)."""
+    if cur.dtype == torch.uint8:
+        cur, nxt = cur.float() / 255.0, nxt.float() / 255.0
+    b = cur.shape[0]
+    flows = net(torch.cat((torch.cat((cur, nxt), dim=1), torch.cat((nxt, cur), dim=1)), dim=0))
+    loss = warmup_loss([f[:b] for f in flows], [f[b:] for f in flows], cur, nxt, config.smoothness,
+                       config.alpha, config.a1, config.a2, mask_occlusions, config.max_occluded)
+    optimizer.zero_grad(set_to_none=True)
+    loss.total.backward()
+    optimizer.step()
+    mean = flows[0][:b].detach().mean(dim=(0, 2, 3))
+    return {"loss": float(loss.total.detach()), "photometric": loss.photometric, "smoothness": loss.smoothness,
+            "occluded": loss.occluded, "mean_u": float(mean[0]), "mean_v": float(mean[1])}
+
+
+def pretrain_flownet(net: torch.nn.Module, batches: Callable[[int], Iterable[Batch]], config: PretrainConfig,
+                     device: torch.device, log: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+    """Train ``net`` (already on ``device``) in place; returns one metrics row per step (``METRICS``)."""
+    optimizer = torch.optim.Adam(net.parameters(), lr=config.lr)
+    net.train()
+    rows: list[dict[str, Any]] = []
+    samples = 0
+    for epoch in range(config.epochs):
+        for cur, nxt in batches(epoch):
+            if config.max_steps is not None and len(rows) >= config.max_steps:
+                break
+            terms = warmup_step(net, optimizer, cur.to(device, non_blocking=True), nxt.to(device, non_blocking=True),
+                                config, mask_occlusions=len(rows) >= config.occlusion_from)
+            samples += int(cur.shape[0])
+            rows.append({"epoch": epoch, "step": len(rows), "samples": samples, **terms})
+            if log is not None:
+                log(rows[-1])
+        if config.max_steps is not None and len(rows) >= config.max_steps:
+            break
+    net.eval()
+    return rows
+
+
+def _pair_collate(samples: Sequence[dict[str, Any]]) -> Batch:
+    return torch.stack([s["cur"] for s in samples]), torch.stack([s["next"] for s in samples])
+
+
+def shard_pairs(shards: Sequence[str], counts: Sequence[int], batch_size: int, seed: int, epoch: int,
+                workers: int = 0) -> Iterator[Batch]:
+    """Epoch ``epoch`` of the shards as ``(cur, next)`` uint8 ``(B, 3, H, W)`` batches in the
+    stream's seeded order (``TripletStream``, this process's rank)."""
+    from jdof_pipe.data.stream import TripletStream
+
+    stream = TripletStream(shards, counts, seed=seed, epoch=epoch, batch_size=batch_size)
+    yield from DataLoader(stream, batch_size=batch_size, num_workers=workers, collate_fn=_pair_collate)
