@@ -1,0 +1,73 @@
+"""``jdof-pipe results -m M``: the evaluation tables of a manifest's complete entries, as text."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import click
+
+from jdof_pipe.cli.common import cache_root_option, manifest_option, open_manifest
+
+DEPTH_COLS = (("abs_rel", "AbsRel"), ("sq_rel", "SqRel"), ("rmse", "RMS"), ("rmse_log", "RMSlog"),
+              ("a1", "d1"), ("a2", "d2"), ("a3", "d3"))
+
+
+def depth_lines(summary: dict[str, Any]) -> list[str]:
+    """The paper's depth table: one row per model (and static / dynamic pixels where known)."""
+    head = f"{'model':<22}" + "".join(f"{name:>9}" for _, name in DEPTH_COLS)
+    lines = [head, "-" * len(head)]
+    for model, m in summary["models"].items():
+        for part in ("all", "static", "dynamic"):
+            vals = m.get(part)
+            if vals:
+                label = model if part == "all" else f"  {part} pixels"
+                lines.append(f"{label:<22}" + "".join(f"{vals[k]:>9.3f}" for k, _ in DEPTH_COLS))
+    return lines
+
+
+def flow_lines(summary: dict[str, Any]) -> list[str]:
+    head = f"{'model':<22}{'mask':>6}{'EPE':>9}{'Fl-all %':>10}{'Fl-bg %':>9}{'Fl-fg %':>9}"
+    lines = [head, "-" * len(head)]
+
+    def fmt(v: Any, spec: str) -> str:
+        return f"{v:{spec}}" if isinstance(v, (int, float)) else f"{'-':>{spec.split('.')[0]}}"
+    for model, masks in summary["models"].items():
+        for mask, v in masks.items():
+            lines.append(f"{model:<22}{mask:>6}{fmt(v.get('epe'), '9.3f')}{fmt(v.get('fl_all'), '10.2f')}"
+                         f"{fmt(v.get('fl_bg'), '9.2f')}{fmt(v.get('fl_fg'), '9.2f')}")
+    return lines
+
+
+@click.command("results")
+@manifest_option
+@cache_root_option
+def results(manifest_path: Path, cache_root: Path | None) -> None:
+    """Print the depth and flow tables of the manifest's evaluation entries and the report's path."""
+    from jdof_pipe.resolve import resolve
+
+    manifest, registry = open_manifest(manifest_path, cache_root)
+    nodes = resolve(manifest, registry)
+    shown = False
+    for stage, title, fn in (("evaluate-depth", "Depth", depth_lines), ("evaluate-flow", "Optical flow", flow_lines)):
+        node = nodes.get(stage)
+        if node is None or not node.entry.is_complete():
+            continue
+        summary = json.loads(node.entry.file("summary.json").read_text())
+        extra = ""
+        if stage == "evaluate-depth":
+            extra = f" ({summary['frames']} frames, protocol {summary['protocol'].get('name', '')})"
+        click.echo(f"\n{title}{extra}:")
+        for line in fn(summary):
+            click.echo("  " + line)
+        if "trained_beats_untrained" in summary:
+            better = [k for k, v in summary["trained_beats_untrained"].items() if v]
+            click.echo(f"  trained beats untrained on {len(better)} of 7 metrics: {', '.join(better) or 'none'}")
+        shown = True
+    report = nodes.get("report")
+    if report is not None and report.entry.is_complete():
+        click.echo(f"\nreport: {report.entry.file('report.html')}")
+        shown = True
+    if not shown:
+        click.echo("no complete evaluation entries yet: run `jdof-pipe run all -m ...` first")

@@ -1,0 +1,67 @@
+"""The monodepth2 baseline from the same code (the ablation's first row): no segmentation.
+
+DepthNet runs on the full frame t; PoseNet once on the 2B temporally ordered pairs (t-1, t) and
+(t, t+1) (monodepth2 feeds pairs in time order and inverts the first pose to get t -> t-1). The
+depth/pose objective is monodepth2's: per scale (disparity upsampled to full size) the per-pixel
+minimum reprojection error over the warped t-1 and t+1 with auto-masking, plus
+``SMOOTHNESS / 2**s`` edge-aware smoothness, averaged over scales (``md2_scale_loss``). No flow term
+reaches DepthNet/PoseNet. The FlowNet still learns ``L_flow`` against the (detached) rigid flow
+synthesised from the finest depth and the t -> t+1 pose, so the run exports a usable FlowNet.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import ContextManager
+
+import torch
+import torch.nn.functional as F
+
+from jdof_pipe.geometry import flow_from_depth_pose, invert_pose, pose_vec_to_mat, warp_by_depth_pose
+from jdof_pipe.losses import JointLossConfig, Objectives, disparity_smoothness, flow_epe_loss, md2_scale_loss
+from jdof_pipe.losses import multiscale_flow_loss
+from jdof_pipe.models import disp_to_depth
+from jdof_pipe.train.batch import Batch
+from jdof_pipe.train.nets import TrainNets
+
+SMOOTHNESS = 1e-3  # monodepth2's disparity_smoothness weight
+
+
+def md2_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig,
+                   autocast: ContextManager | None = None) -> Objectives:
+    """Objectives of one batch: ``depth_pose`` (min reprojection + smoothness), ``flow`` (L_flow of
+    the FlowNet against the synthesised rigid flow); terms ``ph`` (the reprojection part),
+    ``smooth``, ``flow_dp`` (EPE synthesised vs FlowNet, logged only) and ``flow_net``."""
+    b, _, h, w = batch.cur.shape
+    pairs = torch.cat((torch.cat((batch.prev, batch.cur), 1), torch.cat((batch.cur, batch.next), 1)), 0)
+    with autocast or contextlib.nullcontext():
+        disps = nets.depth(batch.cur)
+        poses = nets.pose(pairs)
+        flows = nets.flow(torch.cat((batch.cur, batch.next), 1))
+    disps, poses, flows = [d.float() for d in disps], poses.float(), [f.float() for f in flows]
+    T_cur_prev = invert_pose(pose_vec_to_mat(poses[:b]))
+    T_cur_next = pose_vec_to_mat(poses[b:])
+    sources = [batch.prev, batch.next]
+    losses, smooth = [], []
+    depth0 = None
+    for s, disp in enumerate(disps):
+        _, depth = disp_to_depth(F.interpolate(disp, size=(h, w), mode="bilinear", align_corners=False),
+                                 loss_cfg.min_depth, loss_cfg.max_depth)
+        warped = [warp_by_depth_pose(batch.prev, depth, T_cur_prev, batch.K)[0],
+                  warp_by_depth_pose(batch.next, depth, T_cur_next, batch.K)[0]]
+        image = F.interpolate(batch.cur, size=disp.shape[-2:], mode="area")
+        losses.append(md2_scale_loss(batch.cur, warped, sources, disp, image, s, SMOOTHNESS))
+        with torch.no_grad():
+            smooth.append(SMOOTHNESS / 2 ** s * disparity_smoothness(disp, image))
+        if s == 0:
+            depth0 = depth
+    assert depth0 is not None
+    depth_pose = torch.stack(losses).mean()
+    l_smooth = torch.stack(smooth).mean()
+    synth = flow_from_depth_pose(depth0, T_cur_next, batch.K)
+    flow_obj = multiscale_flow_loss(flows, synth.detach())
+    flow_dp = flow_epe_loss(synth.detach(), flows[0].detach())
+    terms = {"ph": float(depth_pose.detach() - l_smooth), "flow_dp": float(flow_dp),
+             "flow_net": float(flow_obj.detach()), "smooth": float(l_smooth)}
+    return Objectives(depth_pose=depth_pose, flow=flow_obj, depth=depth0.detach(), synth_flow=synth.detach(),
+                      terms=terms)

@@ -1,0 +1,60 @@
+"""From streamed samples to a training batch on the device.
+
+The reader yields ``prev``/``cur``/``next`` uint8 ``(3, H, W)``, ``K`` ``(3, 3)``, ``key``, ``pos``
+and, once joined with a segment entry, ``labels`` uint8 ``(H, W)``. :func:`collate` stacks only
+those (the ``meta`` dicts stay behind); :func:`to_device` converts frames to float on the device,
+where the division by 255 is cheapest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import torch
+from torch import Tensor
+
+FRAMES = ("prev", "cur", "next")
+
+
+@dataclass
+class Batch:
+    """prev / cur / next ``(B, 3, H, W)`` float in [0, 1]; K ``(B, 3, 3)``; labels ``(B, H, W)``
+    long (0 = primary region, 1..k dynamic) or None; keys: B sample keys."""
+
+    prev: Tensor
+    cur: Tensor
+    next: Tensor
+    K: Tensor
+    labels: Tensor | None
+    keys: list[str]
+
+    @property
+    def size(self) -> int:
+        return int(self.cur.shape[0])
+
+
+def collate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Stack a list of reader samples: frames ``(B, 3, H, W)`` uint8, ``K`` ``(B, 3, 3)``,
+    ``labels`` ``(B, H, W)`` uint8 when present, ``pos`` ``(B,)`` long, ``key`` list."""
+    out: dict[str, Any] = {f: torch.stack([s[f] for s in samples]) for f in FRAMES}
+    out["K"] = torch.stack([torch.as_tensor(s["K"], dtype=torch.float32) for s in samples])
+    if "labels" in samples[0]:
+        out["labels"] = torch.stack([s["labels"] for s in samples])
+    out["pos"] = torch.tensor([int(s["pos"]) for s in samples], dtype=torch.long)
+    out["key"] = [s["key"] for s in samples]
+    return out
+
+
+def to_device(raw: dict[str, Any], device: torch.device, channels_last: bool = False) -> Batch:
+    """A collated batch as float frames on ``device`` (channels_last memory format on request)."""
+    fmt = torch.channels_last if channels_last else torch.contiguous_format
+
+    def frame(t: Tensor) -> Tensor:
+        return (t.to(device, non_blocking=True).float() / 255.0).contiguous(memory_format=fmt)
+
+    labels = raw.get("labels")
+    return Batch(prev=frame(raw["prev"]), cur=frame(raw["cur"]), next=frame(raw["next"]),
+                 K=raw["K"].to(device, non_blocking=True),
+                 labels=None if labels is None else labels.to(device, non_blocking=True).long(),
+                 keys=list(raw["key"]))

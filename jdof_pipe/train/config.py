@@ -1,0 +1,72 @@
+"""The trainer's settings, built from the ``train`` stage's resolved params (defaults live there)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from jdof_pipe.errors import UserError
+from jdof_pipe.losses import JointLossConfig
+from jdof_pipe.models import ModelConfig
+
+METHODS = ("paper", "monodepth2")
+DEVICES = ("auto", "cpu", "cuda")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One training run. ``refresh_every`` is in epochs (0 = never); ``checkpoint_every`` in
+    optimiser steps (0 = only at epoch ends); ``max_steps_per_epoch`` None = the whole epoch."""
+
+    method: str
+    bilateral: bool
+    models: ModelConfig
+    epochs: int
+    batch_size: int
+    lr_depth: float
+    lr_pose: float
+    lr_flow: float
+    lr_step_epochs: int
+    lr_gamma: float
+    flow_weight: float
+    refresh_every: int
+    checkpoint_every: int
+    max_steps_per_epoch: int | None
+    num_workers: int
+    device: str
+    amp: bool
+    seed_offset: int
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any], where: str = "stages.train.params") -> TrainConfig:
+        """From the stage's resolved params (every key present); bad values are UserErrors."""
+        if params["method"] not in METHODS:
+            raise UserError(f"{where}.method: expected one of {METHODS}, got {params['method']!r}")
+        if params["device"] not in DEVICES:
+            raise UserError(f"{where}.device: expected one of {DEVICES}, got {params['device']!r}")
+        models = ModelConfig.from_dict(params["models"], where=f"{where}.models")
+        return cls(
+            method=params["method"], bilateral=bool(params["bilateral"]), models=models,
+            epochs=int(params["epochs"]), batch_size=int(params["batch_size"]),
+            lr_depth=float(params["lr_depth"]), lr_pose=float(params["lr_pose"]),
+            lr_flow=float(params["lr_flow"]), lr_step_epochs=int(params["lr_step_epochs"]),
+            lr_gamma=float(params["lr_gamma"]), flow_weight=float(params["flow_weight"]),
+            refresh_every=int(params["refresh_every"]), checkpoint_every=int(params["checkpoint_every"]),
+            max_steps_per_epoch=(None if params["max_steps_per_epoch"] is None
+                                 else int(params["max_steps_per_epoch"])),
+            num_workers=int(params["num_workers"]), device=params["device"], amp=bool(params["amp"]),
+            seed_offset=int(params["seed_offset"]),
+        )
+
+    @property
+    def uses_masks(self) -> bool:
+        """The paper's method trains on motion masks; the monodepth2 baseline has none."""
+        return self.method == "paper"
+
+    def refreshes_at(self, epoch: int) -> bool:
+        """Whether the masks are refreshed before ``epoch`` starts (never before epoch 0)."""
+        return self.uses_masks and self.refresh_every > 0 and epoch > 0 and epoch % self.refresh_every == 0
+
+    def loss_config(self) -> JointLossConfig:
+        return JointLossConfig(flow_weight=self.flow_weight, min_depth=self.models.min_depth,
+                               max_depth=self.models.max_depth)

@@ -1,0 +1,74 @@
+"""One epoch of optimiser steps: timing, logging, progress bar and step-cadence checkpoints."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from typing import Callable, Iterable
+
+from tqdm import tqdm
+
+from jdof_pipe.train.batch import to_device
+from jdof_pipe.train.config import TrainConfig
+from jdof_pipe.train.ddp import DistEnv, autocast, mean_over_ranks
+from jdof_pipe.train.metrics_log import MetricsLog
+from jdof_pipe.train.nets import TrainNets
+from jdof_pipe.train.optim import learning_rates
+from jdof_pipe.train.state import TrainState
+from jdof_pipe.train.step import train_step
+
+
+@dataclass
+class Trainer:
+    """What every step needs. ``checkpoint()`` saves a work checkpoint at the current state (a
+    collective under DDP: every rank calls it at the same step)."""
+
+    cfg: TrainConfig
+    env: DistEnv
+    nets: TrainNets
+    optims: dict
+    state: TrainState
+    log: MetricsLog | None
+    checkpoint: Callable[[], None]
+
+
+def run_epoch(tr: Trainer, batches: Iterable[dict], total_steps: int, num_samples: int) -> list[dict]:
+    """Train ``state.epoch`` from ``state.consumed`` up to ``total_steps`` steps; returns the rows
+    logged (every rank computes them; rank 0 writes them). ``num_samples``: the rank's epoch size."""
+    cfg, env, st = tr.cfg, tr.env, tr.state
+    done = st.consumed // cfg.batch_size
+    bar = tqdm(total=total_steps, initial=done, desc=f"train epoch {st.epoch}", unit="step",
+               disable=None if env.is_main else True, file=sys.stderr, leave=False)
+    rows: list[dict] = []
+    it = iter(batches)
+    tr.nets.train()
+    try:
+        for k in range(done, total_steps):
+            t0 = time.perf_counter()
+            try:
+                raw = next(it)
+            except StopIteration:
+                break
+            batch = to_device(raw, env.device, env.channels_last)
+            t1 = time.perf_counter()
+            terms = train_step(tr.nets, tr.optims, batch, cfg, autocast(env))
+            t2 = time.perf_counter()
+            st.step += 1
+            st.consumed = min(num_samples, (k + 1) * cfg.batch_size)
+            wait, total = t1 - t0, t2 - t0
+            terms.update(samples_per_s=batch.size * env.world_size / max(total, 1e-9),
+                         data_wait=wait / max(total, 1e-9))
+            terms = mean_over_ranks(env, terms)
+            row = {"epoch": st.epoch, "step": st.step, **terms, **learning_rates(tr.optims),
+                   "mask_entry": st.mask_key or "-"}
+            rows.append(row)
+            if tr.log is not None:
+                tr.log.append(row)
+            bar.set_postfix(ph=f"{terms['ph']:.4f}", flow=f"{terms['flow_net']:.3f}", refresh=False)
+            bar.update(1)
+            if cfg.checkpoint_every and st.step % cfg.checkpoint_every == 0 and k + 1 < total_steps:
+                tr.checkpoint()
+    finally:
+        bar.close()
+    return rows

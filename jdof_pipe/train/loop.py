@@ -1,0 +1,115 @@
+"""The training run the ``train`` stage executes: epochs, refresh cadence, checkpoint cadence.
+
+Order of one epoch e: refresh the masks if ``refresh_every`` says so (from the FlowNet as it is
+after epoch e-1), record which mask entry epoch e reads, stream its samples (resuming mid-epoch
+from the checkpoint's reader state), step; at the end step the lr schedulers and save an
+epoch-end checkpoint. Under torchrun every rank runs this; rank 0 writes checkpoints and logs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from jdof_pipe.errors import UserError
+from jdof_pipe.models import JointNets
+from jdof_pipe.stage import Context, PartWriter
+from jdof_pipe.train.checkpointing import WORK_NAME, load_work, restore, save_work, train_payload
+from jdof_pipe.train.config import TrainConfig
+from jdof_pipe.train.ddp import DistEnv, barrier, gather_objects, init_distributed, place, shutdown, wrap
+from jdof_pipe.train.epoch import Trainer, run_epoch
+from jdof_pipe.train.malloc import keep_freed_memory
+from jdof_pipe.train.metrics_log import MetricsLog
+from jdof_pipe.train.optim import build_optimizers, step_schedulers
+from jdof_pipe.train.outputs import write_outputs
+from jdof_pipe.train.reader import make_loader, make_stream, steps_in_epoch
+from jdof_pipe.train.refresh import open_segment, refresh_masks
+from jdof_pipe.train.rng import capture_rng, restore_rng, seed_all
+from jdof_pipe.train.state import TrainState
+
+
+def work_dir(ctx: Context) -> Path:
+    """``<entry>/work``: survives a killed attempt (unlike the part's staging folder)."""
+    return ctx.entry.path / "work"
+
+
+def train(ctx: Context, writer: PartWriter) -> dict[str, Any] | None:
+    """Run (or resume) the whole training; rank 0 writes the outputs and returns the summary."""
+    cfg = TrainConfig.from_params(ctx.params)
+    env = init_distributed(cfg.device, cfg.amp)
+    try:
+        return _train(ctx, writer, cfg, env)
+    finally:
+        shutdown(env)
+
+
+def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv) -> dict[str, Any] | None:
+    seed = ctx.seed + cfg.seed_offset
+    if seed < 0:
+        raise UserError(f"manifest seed + stages.train.params.seed_offset must be >= 0, got {seed}")
+    work = work_dir(ctx)
+    work.mkdir(parents=True, exist_ok=True)
+    if env.device.type == "cpu":
+        keep_freed_memory()  # no page-fault storm from re-mmapping the big per-step tensors
+    seed_all(seed)  # the same initial weights on every rank
+    nets = place(JointNets(cfg.models), env)
+    optims, scheds = build_optimizers(nets, cfg)
+    masks_in = ctx.inputs.get("masks") if cfg.uses_masks else None
+    state = TrainState(mask_key=masks_in.key if masks_in is not None else None)
+    payload = load_work(work)
+    if payload is not None:
+        state = restore(payload, nets, optims, scheds, work / WORK_NAME)
+        if len(payload["rng"]) != env.world_size:
+            raise UserError(f"{work / WORK_NAME}: saved by {len(payload['rng'])} ranks, this run has "
+                            f"{env.world_size}; resume with the same number of processes")
+        restore_rng(payload["rng"][env.rank])
+    else:
+        seed_all(seed + 1000003 * env.rank)  # per-rank random streams from here on
+    tnets = wrap(nets, env)
+    log = MetricsLog(work / "metrics.csv", keep=state.metrics_rows, tensorboard=work / "tb") if env.is_main else None
+    segment = None
+    if masks_in is not None:
+        segment = masks_in if state.mask_key == masks_in.key else open_segment(ctx.manifest, state.mask_key or "")
+    shards = ctx.inputs["shards"]
+    current: dict[str, Any] = {}
+
+    def checkpoint() -> None:
+        state.reader = current["stream"].state_dict(consumed=state.consumed) if state.consumed else None
+        rng = gather_objects(env, capture_rng())
+        if log is not None:
+            log.sync()
+            state.metrics_rows = log.rows
+            save_work(work, train_payload(nets, optims, scheds, state, rng, cfg))
+        barrier(env)
+
+    trainer = Trainer(cfg, env, tnets, optims, state, log, checkpoint)
+    try:
+        for epoch in range(state.epoch, cfg.epochs):
+            if cfg.refreshes_at(epoch) and state.refreshed_for < epoch:
+                flow, segment = refresh_masks(ctx.manifest, shards, nets.flow, cfg.models, epoch, work, env,
+                                              ctx.extra.get("registry"))
+                state.mask_key, state.refreshed_for = segment.key, epoch
+                for pair in (["flow", flow.key], ["segment", segment.key]):
+                    if pair not in state.produces:
+                        state.produces.append(pair)
+            state.mask_history[str(epoch)] = state.mask_key or "-"
+            stream = make_stream(shards, seed, epoch, cfg.batch_size, env, segment, state.reader)
+            current["stream"] = stream
+            loader = make_loader(stream, cfg.batch_size, cfg.num_workers, env)
+            run_epoch(trainer, loader, steps_in_epoch(stream, cfg.batch_size, cfg.max_steps_per_epoch),
+                      len(stream))
+            step_schedulers(scheds)
+            state.start_epoch(epoch + 1)
+            checkpoint()
+    finally:
+        if log is not None:
+            log.close()
+    if not env.is_main:
+        return None
+    rng = [capture_rng()]
+    return write_outputs(writer, train_payload(nets, optims, scheds, state, rng, cfg), nets, state, cfg, work)
+
+
+def cleanup_work(ctx: Context) -> None:
+    """After the entry is complete: drop the resume checkpoint (the outputs hold the final state)."""
+    (work_dir(ctx) / WORK_NAME).unlink(missing_ok=True)

@@ -1,0 +1,57 @@
+"""The training reader: the shard entry's triplets, joined with the current mask entry's labels.
+
+One :class:`~jdof_pipe.data.stream.TripletStream` per epoch (a refresh changes the label join),
+seeded with the run's seed, so the epoch's order is a pure function of (seed, epoch) and a resumed
+run continues it from the reader state saved in the checkpoint.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Any, Mapping
+
+from torch.utils.data import DataLoader
+
+from jdof_pipe.cache.entry import Entry
+from jdof_pipe.data.shard_entry import shard_list
+from jdof_pipe.data.stream import TripletStream, join_npz, npz_lookup
+from jdof_pipe.train.batch import collate
+from jdof_pipe.train.ddp import DistEnv
+
+
+def label_lookup(segment: Entry) -> dict[str, tuple[str, str]]:
+    """``{sample key: (labels npz, array name)}`` over every part of a complete segment entry."""
+    return npz_lookup([segment.file(f"labels/{p}.npz") for p in segment.parts()])
+
+
+def make_stream(shards: Entry, seed: int, epoch: int, batch_size: int, env: DistEnv,
+                segment: Entry | None = None, reader_state: Mapping[str, Any] | None = None) -> TripletStream:
+    """This rank's stream for ``epoch`` (``pad`` policy: every rank takes the same step count),
+    joined with ``segment``'s labels when given, resumed at ``reader_state`` when given."""
+    rows = shard_list(shards)
+    steps = [partial(join_npz, lookup=label_lookup(segment))] if segment is not None else []
+    stream = TripletStream([r["path"] for r in rows], [r["count"] for r in rows], seed=seed, epoch=epoch,
+                           rank=env.rank, world_size=env.world_size, policy="pad", shuffle=True,
+                           batch_size=batch_size, steps=steps)
+    if reader_state is not None:
+        stream.load_state_dict(reader_state)
+    return stream
+
+
+def make_loader(stream: TripletStream, batch_size: int, num_workers: int, env: DistEnv) -> DataLoader:
+    """A DataLoader that returns the stream's batches in order (workers deal chunks round-robin)."""
+    return DataLoader(stream, batch_size=batch_size, num_workers=num_workers, collate_fn=collate,
+                      pin_memory=env.device.type == "cuda", persistent_workers=False,
+                      prefetch_factor=4 if num_workers > 0 else None)
+
+
+def steps_in_epoch(stream: TripletStream, batch_size: int, max_steps: int | None) -> int:
+    """Optimiser steps of a whole epoch of ``stream`` (capped by ``max_steps``)."""
+    n = -(-len(stream) // batch_size)
+    return n if max_steps is None else min(n, max_steps)
+
+
+def consumed_after(steps: int, batch_size: int, stream: TripletStream) -> int:
+    """Samples of the epoch consumed after ``steps`` steps (the last batch may be short)."""
+    return min(len(stream), steps * batch_size)
+

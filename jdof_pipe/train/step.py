@@ -1,0 +1,73 @@
+"""One joint training step (DESIGN §1 items 2-5): region batch, one forward per network,
+objectives with the paper's gradient routing, three optimiser steps.
+
+Per batch the k+1 masked copies of frames t and t+1 of every sample form ONE flat batch of N
+items (``build_region_batch``), so DepthNet runs once on 2N images and PoseNet once on 2N pairs
+(both directions), whatever the k of each sample. ``bilateral: false`` keeps only the forward
+term ``L_pe(I_t, I_t+1->t)`` (depth of t, pose t -> t+1): the backward term's masks are zeroed
+before the objectives, which removes that term and its gradient exactly (the t+1 copies still
+run through DepthNet, so timings of the two variants are comparable).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+from typing import ContextManager
+
+import torch
+
+from jdof_pipe.errors import UserError
+from jdof_pipe.losses import JointLossConfig, Objectives, build_region_batch, joint_objectives, masks_from_labels
+from jdof_pipe.models import JointOutputs, joint_forward
+from jdof_pipe.train.batch import Batch
+from jdof_pipe.train.config import TrainConfig
+from jdof_pipe.train.nets import TrainNets
+from jdof_pipe.train.optim import step_all, zero_grad
+
+
+def as_float(out: JointOutputs) -> JointOutputs:
+    """Network outputs in float32 (losses run in full precision after a bf16 forward)."""
+    return JointOutputs(disp_t=[d.float() for d in out.disp_t], disp_t1=[d.float() for d in out.disp_t1],
+                        pose_fwd=out.pose_fwd.float(), pose_bwd=out.pose_bwd.float(),
+                        flows=[f.float() for f in out.flows])
+
+
+def paper_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig, bilateral: bool = True,
+                     autocast: ContextManager | None = None) -> tuple[Objectives, int]:
+    """The paper's objectives for one batch and N, the number of region copies.
+
+    Needs ``batch.labels`` ``(B, H, W)``; labels also name the regions in frame t+1 (the
+    segmentation labels frame t only; ``build_region_batch`` reuses them)."""
+    if batch.labels is None:
+        raise UserError(f"method paper needs motion labels; batch {batch.keys[:3]} has none")
+    regions = build_region_batch(batch.cur, batch.next, masks_from_labels(batch.labels))
+    with autocast or contextlib.nullcontext():
+        out = joint_forward(nets, batch.cur, batch.next, regions.images_t, regions.images_t1)  # type: ignore[arg-type]
+    out = as_float(out)
+    if not bilateral:
+        regions = dataclasses.replace(regions, masks_t1=torch.zeros_like(regions.masks_t1))
+    return joint_objectives(out, batch.cur, batch.next, batch.K, regions, loss_cfg), int(regions.images_t.shape[0])
+
+
+def objectives(nets: TrainNets, batch: Batch, cfg: TrainConfig,
+               autocast: ContextManager | None = None) -> tuple[Objectives, int]:
+    """The method's objectives (``paper`` or ``monodepth2``) and the number of masked copies."""
+    if cfg.method == "monodepth2":
+        from jdof_pipe.train.baseline import md2_objectives
+
+        return md2_objectives(nets, batch, cfg.loss_config(), autocast), batch.size
+    return paper_objectives(nets, batch, cfg.loss_config(), cfg.bilateral, autocast)
+
+
+def train_step(nets: TrainNets, optims: dict[str, torch.optim.Optimizer], batch: Batch, cfg: TrainConfig,
+               autocast: ContextManager | None = None) -> dict[str, float]:
+    """Forward, ``(depth_pose + flow).backward()`` (each objective reaches only its own networks),
+    then every optimiser steps. Returns the loss terms, ``total`` and ``regions_per_sample``
+    (k + 1 averaged over the batch)."""
+    obj, n = objectives(nets, batch, cfg, autocast)
+    zero_grad(optims)
+    total = obj.depth_pose + obj.flow
+    total.backward()
+    step_all(optims)
+    return {**obj.terms, "total": float(total.detach()), "regions_per_sample": n / batch.size}

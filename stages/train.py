@@ -1,0 +1,86 @@
+"""Stage ``train``: joint training of DepthNet, PoseNet and FlowNet with periodic mask refresh.
+
+Inputs:    ``shards`` -> the ``shard`` stage's entry; ``masks`` -> the ``segment`` stage's entry
+           (the first masks; none for ``method: monodepth2``).
+Params:    ``PARAMS`` below (the defaults live here, once). The refresh's ``min_area`` and other
+           segmentation settings are the manifest's ``segment`` params.
+Outputs:   ``checkpoint.pt``  kind train: the three nets, optimisers, schedulers, RNG, run state
+           ``flownet.pt``     kind flownet (for the ``flow`` stage / evaluation)
+           ``metrics.csv``    a row per step: loss terms, learning rates, samples/s, data wait, mask entry
+           ``curves.png``     loss curves
+           ``summary.json``   first/final epoch means, mask entry per epoch, ``produces``: the
+                              refreshed [stage, key] entries
+Parts:     one, ``model``. ``distributed``: under torchrun every rank trains (DDP), rank 0 commits.
+           Resume: work checkpoints in ``<entry>/work/last.pt`` (every ``checkpoint_every`` steps
+           and at each epoch end); a rerun after a crash continues from there.
+Resources: the whole machine (a GPU on a cluster; ``srun torchrun`` across nodes).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from jdof_pipe.manifest.model import Manifest
+from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
+
+PARAMS = {
+    "method": Param("paper", str, "paper (per-region masks, bilateral L_ph, L_flow) or the monodepth2 "
+                    "baseline (no segmentation; min reprojection + auto-mask over t-1 and t+1)",
+                    choices=("paper", "monodepth2")),
+    "bilateral": Param(True, bool, "paper method: both photometric directions (false: only "
+                       "L_pe(I_t, I_t+1->t))"),
+    "models": Param("demo", (str, dict), "network widths: a preset name (demo, paper) or a mapping "
+                    "for ModelConfig.from_dict"),
+    "epochs": Param(40, int, "training epochs", minimum=0),
+    "batch_size": Param(8, int, "samples per step and rank", minimum=1),
+    "lr_depth": Param(1e-3, float, "DepthNet Adam learning rate", minimum=0),
+    "lr_pose": Param(1e-4, float, "PoseNet Adam learning rate", minimum=0),
+    "lr_flow": Param(1e-3, float, "FlowNet Adam learning rate", minimum=0),
+    "lr_step_epochs": Param(20, int, "every this many epochs all learning rates are multiplied by lr_gamma",
+                            minimum=1),
+    "lr_gamma": Param(0.1, float, "learning-rate decay factor", minimum=0),
+    "flow_weight": Param(0.1, float, "lambda: weight of L_flow in the DepthNet/PoseNet objective", minimum=0),
+    "refresh_every": Param(10, int, "refresh the masks from the current FlowNet every N epochs (0 = never)",
+                           minimum=0),
+    "checkpoint_every": Param(200, int, "work checkpoint every N steps (0 = only at epoch ends)", minimum=0,
+                              keyed=False),
+    "max_steps_per_epoch": Param(None, (int, type(None)), "cap on steps per epoch (null = whole epoch)",
+                                 minimum=1),
+    "num_workers": Param(2, int, "DataLoader worker processes per rank", minimum=0, keyed=False),
+    "device": Param("auto", str, "auto (cuda when available), cpu or cuda", choices=("auto", "cpu", "cuda"),
+                    keyed=False),
+    "amp": Param(True, bool, "bf16 autocast and channels_last on GPU (ignored on CPU)", keyed=False),
+    "seed_offset": Param(0, int, "added to the manifest seed for init, data order and noise"),
+}
+
+
+def _inputs(params: Mapping[str, Any], manifest: Manifest) -> dict[str, str]:
+    if params["method"] == "monodepth2":
+        return {"shards": "shard"}
+    return {"shards": "shard", "masks": "segment"}
+
+
+def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
+    from jdof_pipe.models import ModelConfig
+
+    ModelConfig.from_dict(params["models"], where=manifest.where("stages", "train", "params", "models"))
+
+
+def _run_part(ctx: Context, part: str, writer: PartWriter) -> None:
+    from jdof_pipe.train.loop import train
+
+    train(ctx, writer)
+
+
+def _finalize(ctx: Context, writer: PartWriter) -> None:
+    from jdof_pipe.train.loop import cleanup_work
+
+    cleanup_work(ctx)
+
+
+STAGE = Stage(
+    name="train", version="1", doc="joint DepthNet/PoseNet/FlowNet training with periodic mask refresh (DDP)",
+    params=PARAMS, outputs=["checkpoint.pt", "flownet.pt", "metrics.csv", "curves.png", "summary.json"],
+    parts=lambda ctx: ["model"], run_part=_run_part, finalize=_finalize, inputs=_inputs, validate=_validate,
+    resources=Resources(cpus=8, gpus=1, mem="32G", time="24:00:00"), sharded=False, distributed=True,
+)

@@ -1,0 +1,234 @@
+"""The ``train`` stage end to end on a tiny world built by the real stages (synth -> shard -> flow
+(DIS) -> segment): outputs and mask refresh, the monodepth2 baseline, kill -9 and exact resume,
+and a 2-process torchrun (gloo) run that matches a single process with the same global batch."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from jdof_pipe.cache.entry import Entry
+from jdof_pipe.checkpoint import load_checkpoint, load_flownet
+from jdof_pipe.manifest import load_manifest
+from jdof_pipe.registry import Registry
+from jdof_pipe.resolve import resolve
+from jdof_pipe.runner import run
+from jdof_pipe.train.metrics_log import LOSS_TERMS, read_metrics
+from stages.flow import STAGE as FLOW
+from stages.segment import STAGE as SEGMENT
+from stages.shard import STAGE as SHARD
+from stages.synth import STAGE as SYNTH
+from stages.train import STAGE as TRAIN
+
+ROOT = Path(__file__).resolve().parents[1]
+REG = Registry({s.name: s for s in (SYNTH, SHARD, FLOW, SEGMENT, TRAIN)})
+TINY = {"preset": "demo", "depth": {"widths": [4, 8, 8, 8, 8]}, "flow": {"widths": [4, 8, 8, 8, 8]},
+        "pose": {"widths": [4, 4, 8, 8, 8], "head_width": 8}}
+UPSTREAM = {
+    "synth": {"params": {"width": 96, "height": 32, "drives": 2, "frames_per_drive": 6, "flow2015_pairs": 0,
+                         "cityscapes_sequences": 0, "test_drives": 1}},
+    "shard": {"params": {"width": 96, "height": 32, "samples_per_shard": 3}},  # 4 triplets in 2 shards
+    "flow": {"params": {"batch_size": 4}},
+    "segment": {"params": {"min_area": 0}},
+}
+BASE = {"epochs": 2, "batch_size": 2, "refresh_every": 1, "checkpoint_every": 1, "num_workers": 0,
+        "device": "cpu", "models": TINY}
+
+
+def quiet(_: str) -> None:
+    pass
+
+
+def manifest(folder: Path, deterministic: bool, **train: object) -> Path:
+    path = folder / f"m-{len(list(folder.glob('m-*.yaml')))}.yaml"
+    body = {"cache_root": "cache", "seed": 3, "deterministic": deterministic,
+            "datasets": {"synthetic": {"format": "synth"}},
+            "stages": {**UPSTREAM, "train": {"params": {**BASE, **train}}}}
+    path.write_text(yaml.safe_dump(body))
+    return path
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A folder whose ``cache/`` holds complete synth, shard, flow and segment entries."""
+    folder = tmp_path_factory.mktemp("train-world")
+    m = load_manifest(manifest(folder, False), REG)
+    run(m, REG, ["segment"], workers=1, echo=quiet)
+    return folder
+
+
+@pytest.fixture
+def site(world: Path, tmp_path: Path) -> Path:
+    """A private copy of the world (its own cache root)."""
+    shutil.copytree(world / "cache", tmp_path / "cache")
+    return tmp_path
+
+
+@pytest.fixture(autouse=True)
+def _torch_switches():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+    torch.use_deterministic_algorithms(False)
+
+
+def train_entry(m_path: Path, cache: Path | None = None) -> Entry:
+    m = load_manifest(m_path, REG, cache_root=cache)
+    return resolve(m, REG, ["train"])["train"].entry
+
+
+def cli_env() -> dict[str, str]:
+    path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
+    return {**os.environ, "PYTHONPATH": path, "JDOF_DETERMINISTIC": "1", "OMP_NUM_THREADS": "1"}
+
+
+def cli(site: Path, m: Path, cache: str, *prefix: str) -> subprocess.Popen:
+    if "train" not in Registry.from_entry_points().names():
+        pytest.fail("the train stage is not registered: add  train = \"stages.train:STAGE\"  under "
+                    "[project.entry-points.\"jdof_pipe.stages\"] in pyproject.toml and `pip install --no-deps -e .`")
+    cmd = [*prefix, "-m", "jdof_pipe.cli.main", "run", "train", "-m", str(m), "--cache-root", str(site / cache)]
+    return subprocess.Popen(cmd, cwd=site, env=cli_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def finish(p: subprocess.Popen, timeout: float = 120) -> str:
+    out, _ = p.communicate(timeout=timeout)
+    assert p.returncode == 0, out[-3000:]
+    return out
+
+
+def test_outputs_and_mask_refresh(site: Path) -> None:
+    m_path = manifest(site, False)
+    m = load_manifest(m_path, REG)
+    reports = run(m, REG, ["train"], workers=1, echo=quiet)
+    assert reports[-1].complete
+    nodes = resolve(m, REG, ["train"])
+    entry, first_masks = nodes["train"].entry, nodes["segment"].entry
+    for name in ("checkpoint.pt", "flownet.pt", "metrics.csv", "curves.png", "summary.json"):
+        assert entry.file(name).is_file(), name
+    summary = json.loads(entry.file("summary.json").read_text())
+    refreshed = summary["mask_entries"]["1"]
+    assert summary["mask_entries"]["0"] == first_masks.key and refreshed != first_masks.key
+    (fs, flow_key), (ss, seg_key) = summary["produces"]
+    assert (fs, ss, seg_key) == ("flow", "segment", refreshed)
+    flow_entry, seg_entry = Entry(m.cache_root, "flow", flow_key), Entry(m.cache_root, "segment", seg_key)
+    assert flow_entry.is_complete() and seg_entry.is_complete()
+    assert flow_entry.meta()["params"]["source"] == "checkpoint"
+    assert seg_entry.meta()["inputs"]["flow"]["key"] == flow_key
+    # the refresh ran the FlowNet as it was after epoch 0: its export is what the flow entry hashed
+    export = Path(flow_entry.meta()["params"]["checkpoint"])
+    assert flow_entry.meta()["extra"]["checkpoint_sha256"] == hashlib.sha256(export.read_bytes()).hexdigest()
+    rows = read_metrics(entry.file("metrics.csv"))
+    assert [r["step"] for r in rows] == [1, 2, 3, 4]  # 2 epochs of ceil(4 / 2) steps
+    assert [r["mask_entry"] for r in rows] == [first_masks.key] * 2 + [refreshed] * 2
+    assert all(r["lr_pose"] == 1e-4 and r["lr_depth"] == 1e-3 for r in rows)
+    ck = load_checkpoint(entry.file("checkpoint.pt"), kind="train")
+    assert ck["state"]["step"] == 4 and ck["state"]["mask_history"] == summary["mask_entries"]
+    a, b = load_flownet(entry.file("checkpoint.pt")), load_flownet(entry.file("flownet.pt"))
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
+    assert not entry.file("work/last.pt").exists()  # the resume checkpoint is dropped once complete
+    assert entry.meta()["summary"]["produces"] == summary["produces"]
+
+
+def test_monodepth2_baseline_needs_no_masks(site: Path) -> None:
+    m_path = manifest(site, False, method="monodepth2", epochs=1)
+    m = load_manifest(m_path, REG)
+    nodes = resolve(m, REG, ["train"])
+    assert nodes["train"].inputs == {"shards": "shard"} and "segment" not in nodes
+    run(m, REG, ["train"], workers=1, echo=quiet)
+    summary = json.loads(nodes["train"].entry.file("summary.json").read_text())
+    assert summary["mask_entries"] == {"0": "-"} and summary["produces"] == []
+    assert summary["final_epoch"]["smooth"] > 0 and summary["final_epoch"]["regions_per_sample"] == 1.0
+
+
+def _wait(cond, p: subprocess.Popen, what: str, timeout: float = 60.0) -> None:
+    t0 = time.monotonic()
+    while not cond():
+        if p.poll() is not None:
+            pytest.fail(f"training ended before {what}: {p.communicate()[0][-2000:]}")
+        if time.monotonic() - t0 > timeout:
+            p.kill()
+            pytest.fail(f"timed out waiting for {what}")
+        time.sleep(0.005)
+
+
+def _kill(p: subprocess.Popen) -> None:
+    os.kill(p.pid, signal.SIGKILL)
+    p.communicate(timeout=30)
+
+
+def test_kill_9_then_resume_gives_the_uninterrupted_weights(site: Path) -> None:
+    shutil.copytree(site / "cache", site / "cacheB")
+    # 3 epochs x 4 steps; masks refreshed before epoch 2
+    m = manifest(site, True, epochs=3, batch_size=1, refresh_every=2)
+    finish(cli(site, m, "cache", sys.executable))
+    ref, resumed = train_entry(m, site / "cache"), train_entry(m, site / "cacheB")
+    last = resumed.file("work/last.pt")
+
+    p = cli(site, m, "cacheB", sys.executable)  # 1st kill: at the first work checkpoint
+    _wait(last.exists, p, "the first checkpoint")
+    _kill(p)
+    first = load_checkpoint(last, kind="train")["state"]
+    p = cli(site, m, "cacheB", sys.executable)  # 2nd kill: after the refresh, mid-way through epoch 2
+    export = resumed.file("work/refresh/flownet-epoch0002.pt")
+    _wait(export.exists, p, "the refresh")
+    ino = last.stat().st_ino
+    _wait(lambda: last.stat().st_ino != ino, p, "a checkpoint after the refresh")
+    _kill(p)
+    second = load_checkpoint(last, kind="train")["state"]
+    assert not resumed.is_complete()
+    assert 1 <= first["step"] < second["step"] < 12 and second["refreshed_for"] == 2
+    finish(cli(site, m, "cacheB", sys.executable))
+
+    a = load_checkpoint(ref.file("checkpoint.pt"), kind="train")
+    b = load_checkpoint(resumed.file("checkpoint.pt"), kind="train")
+    for net in ("depth", "pose", "flow"):
+        for k, v in a["models"][net].items():
+            assert torch.equal(v, b["models"][net][k]), (net, k)
+        for i, s in a["optimizers"][net]["state"].items():
+            assert all(torch.equal(s[k], b["optimizers"][net]["state"][i][k]) for k in s)
+    assert a["state"]["mask_history"] == b["state"]["mask_history"]
+    assert a["state"]["step"] == b["state"]["step"] == 12
+    ra, rb = read_metrics(ref.file("metrics.csv")), read_metrics(resumed.file("metrics.csv"))
+    assert [[r[t] for t in LOSS_TERMS] for r in ra] == [[r[t] for t in LOSS_TERMS] for r in rb]
+
+
+def test_torchrun_two_gloo_ranks_match_one_process(site: Path) -> None:
+    two = manifest(site, True, batch_size=1)  # 2 ranks x 1 sample = one process x 2 samples
+    one = manifest(site, True, batch_size=2)
+    torchrun = (sys.executable, "-m", "torch.distributed.run", "--standalone", "--nnodes", "1",
+                "--nproc_per_node", "2")
+    out = finish(cli(site, two, "cache", *torchrun))
+    finish(cli(site, one, "cache", sys.executable))
+    e2, e1 = train_entry(two, site / "cache"), train_entry(one, site / "cache")
+    assert e2.is_complete(), out[-2000:]
+    s2 = json.loads(e2.file("summary.json").read_text())
+    s1 = json.loads(e1.file("summary.json").read_text())
+    assert s2["steps"] == s1["steps"] == 4  # each rank: 2 samples per epoch, 1 per step
+    assert set(s2["mask_entries"]) == {"0", "1"} and len(s2["produces"]) == 2
+    a = load_checkpoint(e2.file("checkpoint.pt"), kind="train")["models"]
+    b = load_checkpoint(e1.file("checkpoint.pt"), kind="train")["models"]
+    worst = max(float((a[n][k] - b[n][k]).abs().max()) for n in a for k in a[n])
+    key = next(iter(a["depth"]))
+    moved = float((a["depth"][key] - load_init("depth", key)).abs().max())
+    assert worst < 1e-4 and moved > 1e-3, (worst, moved)  # ~3e-7 vs ~4e-3 measured
+
+
+def load_init(net: str, key: str) -> torch.Tensor:
+    """The initial weights both runs start from (seed 3 + seed_offset 0)."""
+    from jdof_pipe.models import JointNets, ModelConfig
+    from jdof_pipe.train.rng import seed_all
+
+    seed_all(3)
+    return getattr(JointNets(ModelConfig.from_dict(TINY)), net).state_dict()[key]
