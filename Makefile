@@ -23,6 +23,7 @@ test: install
 
 demo: install
 	$(BIN)/jdof-pipe run all -m $(DEMO_MANIFEST)
+	$(BIN)/jdof-pipe results -m $(DEMO_MANIFEST)
 
 clean-cache:
 	rm -rf .jdof-cache

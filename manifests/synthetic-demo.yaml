@@ -1,5 +1,7 @@
-# The demo: a synthetic KITTI-format world with exact ground truth, built and used end to end on a CPU.
-#   jdof-pipe run all -m manifests/synthetic-demo.yaml      (or: make demo)
+# The demo: a synthetic KITTI-format world with exact ground truth, run end to end on a CPU in a few
+# minutes: synth -> shard -> flow (DIS) -> segment -> train (one mask refresh) -> export-gt ->
+# evaluate-depth / evaluate-flow (with the untrained nets and DIS side by side) -> report.
+#   make demo      (= jdof-pipe run all -m manifests/synthetic-demo.yaml && jdof-pipe results -m ...)
 name: synthetic-demo
 seed: 0
 deterministic: true
@@ -21,3 +23,17 @@ stages:
   segment:
     params: {mode: paper, min_area: 3000}
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
+  train:
+    # the paper's method at demo widths; 4 epochs with one mask refresh (after epoch 2). CPU-demo
+    # learning rates: the paper's lr_depth 1e-3 collapses the tiny net's depth to max_depth here.
+    params: {method: paper, models: demo, epochs: 4, batch_size: 4, lr_depth: 0.0001, lr_pose: 0.0001,
+             lr_flow: 0.001, refresh_every: 2, num_workers: 1, checkpoint_every: 0}
+    resources: {cpus: 2, gpus: 0, mem: 8G, time: "01:00:00"}
+  export-gt:
+    params: {protocol: benchmark, dataset: synthetic, split: demo/test_files.txt}   # dense exact GT
+  evaluate-depth:
+    params: {protocol: eigen, untrained: true}     # Garg crop, 1e-3..80 m, median scaling
+  evaluate-flow:
+    params: {untrained: true, dis: medium}
+  report:
+    params: {title: "jdof-pipe synthetic demo"}
