@@ -172,6 +172,7 @@ def run_node(node: Node, inputs: dict[str, Entry], manifest: Manifest, *, shard_
     from jdof_pipe.determinism import configure
 
     configure(manifest.deterministic, manifest.seed)
+    entry.sweep_staging()
     results = _build_parts(ctx, todo, workers, pooled)
     report.built = [p for p, s in results.items() if s == "built"]
     if entry.done_parts() >= set(parts):

@@ -91,6 +91,10 @@ class Entry:
                 if summary.is_file():
                     meta["summary"] = json.loads(summary.read_text())
                 write_json(self.meta_path, meta)
+            # A kill between a part's marker and the removal of its staging folder leaves that folder
+            # behind, and a complete part is never restaged: every part is done now, so none is live.
+            for stale in (self.path / ".staging").glob("*"):
+                shutil.rmtree(stale, ignore_errors=True)
 
     # -- parts --------------------------------------------------------------------------------
     def marker_path(self, part: str) -> Path:
@@ -139,6 +143,23 @@ class Entry:
         staging = staging_root / f"{part}.{os.getpid()}.{uuid.uuid4().hex[:8]}"
         staging.mkdir(parents=True)
         return PartWriter(staging, part)
+
+    def sweep_staging(self) -> int:
+        """Remove staging folders left by killed attempts of parts that are complete now (a kill can
+        land between a part's marker and the removal of its staging folder). Returns how many."""
+        root = self.path / ".staging"
+        if not root.is_dir():
+            return 0
+        done = self.done_parts() | ({FINAL} if self.marker(FINAL) else set())
+        removed = 0
+        for stale in root.iterdir():
+            part = stale.name.split(".")[0]
+            if part in done:
+                with self.lock(part) as lock:
+                    if lock.acquired:
+                        shutil.rmtree(stale, ignore_errors=True)
+                        removed += 1
+        return removed
 
     def commit_part(self, writer: PartWriter, seconds: float) -> dict[str, Any]:
         """Move the staged files into place (fsync + rename each), then write the marker."""
