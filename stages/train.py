@@ -40,6 +40,10 @@ PARAMS = {
                             minimum=1),
     "lr_gamma": Param(0.1, float, "learning-rate decay factor", minimum=0),
     "flow_weight": Param(0.1, float, "lambda: weight of L_flow in the DepthNet/PoseNet objective", minimum=0),
+    "flow_weight_warmup_epochs": Param(0, int, "lambda ramps linearly from 0 to flow_weight over this many "
+                                       "epochs (0 = the paper: constant lambda)", minimum=0),
+    "smoothness_weight": Param(0.0, float, "edge-aware disparity smoothness weight, w / 2**s per scale "
+                               "(0 = the paper: none)", minimum=0),
     "refresh_every": Param(10, int, "refresh the masks from the current FlowNet every N epochs (0 = never)",
                            minimum=0),
     "checkpoint_every": Param(200, int, "work checkpoint every N steps (0 = only at epoch ends)", minimum=0,

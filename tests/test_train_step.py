@@ -220,3 +220,13 @@ def test_curves_png_has_a_coloured_curve_per_panel(tmp_path: Path) -> None:
         assert coloured.sum() > 100, (r, c)
     empty = img[PANEL[0]:, PANEL[1]:]
     assert (empty == 255).all()  # the 4th slot of three panels stays blank
+
+
+def test_flow_weight_warmup_ramps_lambda() -> None:
+    from jdof_pipe.train.config import TrainConfig
+    from stages.train import STAGE
+
+    paper = TrainConfig.from_params(STAGE.defaults())
+    assert [paper.flow_weight_at(e) for e in (0.0, 1.0, 3.0)] == [0.1, 0.1, 0.1]
+    ramp = TrainConfig.from_params({**STAGE.defaults(), "flow_weight_warmup_epochs": 2})
+    assert [ramp.flow_weight_at(e) for e in (0.0, 1.0, 3.0)] == pytest.approx([0.0, 0.05, 0.1])

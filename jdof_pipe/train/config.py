@@ -36,6 +36,8 @@ class TrainConfig:
     device: str
     amp: bool
     seed_offset: int
+    flow_weight_warmup_epochs: int = 0
+    smoothness_weight: float = 0.0
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], where: str = "stages.train.params") -> TrainConfig:
@@ -56,6 +58,8 @@ class TrainConfig:
                                  else int(params["max_steps_per_epoch"])),
             num_workers=int(params["num_workers"]), device=params["device"], amp=bool(params["amp"]),
             seed_offset=int(params["seed_offset"]),
+            flow_weight_warmup_epochs=int(params.get("flow_weight_warmup_epochs", 0)),
+            smoothness_weight=float(params.get("smoothness_weight", 0.0)),
         )
 
     @property
@@ -67,6 +71,15 @@ class TrainConfig:
         """Whether the masks are refreshed before ``epoch`` starts (never before epoch 0)."""
         return self.uses_masks and self.refresh_every > 0 and epoch > 0 and epoch % self.refresh_every == 0
 
-    def loss_config(self) -> JointLossConfig:
-        return JointLossConfig(flow_weight=self.flow_weight, min_depth=self.models.min_depth,
-                               max_depth=self.models.max_depth)
+    def flow_weight_at(self, epoch: float) -> float:
+        """lambda at fractional ``epoch`` (epoch index + fraction of its steps done): ramps linearly
+        from 0 to ``flow_weight`` over ``flow_weight_warmup_epochs`` (0 = the paper: constant)."""
+        if self.flow_weight_warmup_epochs <= 0:
+            return self.flow_weight
+        return self.flow_weight * min(1.0, max(0.0, epoch) / self.flow_weight_warmup_epochs)
+
+    def loss_config(self, epoch: float | None = None) -> JointLossConfig:
+        """The loss settings; ``epoch`` (fractional) applies the lambda warm-up, None = full lambda."""
+        weight = self.flow_weight if epoch is None else self.flow_weight_at(epoch)
+        return JointLossConfig(flow_weight=weight, smoothness_weight=self.smoothness_weight,
+                               min_depth=self.models.min_depth, max_depth=self.models.max_depth)

@@ -50,24 +50,27 @@ def paper_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig, b
     return joint_objectives(out, batch.cur, batch.next, batch.K, regions, loss_cfg), int(regions.images_t.shape[0])
 
 
-def objectives(nets: TrainNets, batch: Batch, cfg: TrainConfig,
-               autocast: ContextManager | None = None) -> tuple[Objectives, int]:
-    """The method's objectives (``paper`` or ``monodepth2``) and the number of masked copies."""
+def objectives(nets: TrainNets, batch: Batch, cfg: TrainConfig, autocast: ContextManager | None = None,
+               epoch: float | None = None) -> tuple[Objectives, int]:
+    """The method's objectives (``paper`` or ``monodepth2``) and the number of masked copies;
+    ``epoch`` (fractional) sets lambda's warm-up (``TrainConfig.flow_weight_at``)."""
     if cfg.method == "monodepth2":
         from jdof_pipe.train.baseline import md2_objectives
 
-        return md2_objectives(nets, batch, cfg.loss_config(), autocast), batch.size
-    return paper_objectives(nets, batch, cfg.loss_config(), cfg.bilateral, autocast)
+        return md2_objectives(nets, batch, cfg.loss_config(epoch), autocast), batch.size
+    return paper_objectives(nets, batch, cfg.loss_config(epoch), cfg.bilateral, autocast)
 
 
 def train_step(nets: TrainNets, optims: dict[str, torch.optim.Optimizer], batch: Batch, cfg: TrainConfig,
-               autocast: ContextManager | None = None) -> dict[str, float]:
+               autocast: ContextManager | None = None, epoch: float | None = None) -> dict[str, float]:
     """Forward, ``(depth_pose + flow).backward()`` (each objective reaches only its own networks),
     then every optimiser steps. Returns the loss terms, ``total`` and ``regions_per_sample``
-    (k + 1 averaged over the batch)."""
-    obj, n = objectives(nets, batch, cfg, autocast)
+    (k + 1 averaged over the batch). ``epoch``: fractional training progress for lambda's warm-up."""
+    obj, n = objectives(nets, batch, cfg, autocast, epoch)
     zero_grad(optims)
     total = obj.depth_pose + obj.flow
     total.backward()
     step_all(optims)
-    return {**obj.terms, "total": float(total.detach()), "regions_per_sample": n / batch.size}
+    lam = cfg.flow_weight if epoch is None else cfg.flow_weight_at(epoch)
+    return {**obj.terms, "total": float(total.detach()), "regions_per_sample": n / batch.size,
+            "flow_weight": lam}
