@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ def load_checkpoint(path: str | Path, kind: str | None = None, map_location: str
     path = Path(path)
     if not path.is_file():
         raise UserError(f"{path}: checkpoint not found")
+    _check_crc(path)
     try:
         obj = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:  # torch raises many types for damaged files
@@ -43,6 +45,18 @@ def load_checkpoint(path: str | Path, kind: str | None = None, map_location: str
     if obj.get("format") != FORMAT:
         raise UserError(f"{path}: checkpoint format {obj.get('format')} (this version reads {FORMAT})")
     return obj
+
+
+def _check_crc(path: Path) -> None:
+    """torch.load does not check the zip's CRC-32s, so a flipped bit in a tensor loads silently as a
+    wrong weight: check them first (a zlib pass over the file, ~1 GB/s)."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            bad = zf.testzip()
+    except Exception as exc:  # not a zip at all, or a damaged directory
+        raise UserError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {str(exc)[:120]})") from None
+    if bad is not None:
+        raise UserError(f"{path}: corrupt checkpoint (CRC-32 mismatch in member {bad!r})")
 
 
 def config_to_dict(config: Any) -> dict[str, Any]:

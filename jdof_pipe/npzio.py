@@ -39,5 +39,5 @@ def load_npz(path: str | Path) -> dict[str, np.ndarray]:
             return {k: z[k] for k in z.files}
     except FileNotFoundError:
         raise UserError(f"{path}: npz file not found") from None
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        raise UserError(f"{path}: corrupt npz file ({exc})") from None
+    except Exception as exc:  # zipfile, zlib and numpy's header parser raise many types for damaged files
+        raise UserError(f"{path}: corrupt npz file ({type(exc).__name__}: {str(exc)[:120]})") from None

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.compute as pc
-import pyarrow.parquet as pq
 
 from jdof_pipe.errors import UserError
+from jdof_pipe.parquetio import read_table
 
 COLUMNS = ("dynamic", "regions", "dynamic_area", "dynamic_fraction", "max_dynamic_fraction")
 _OPS = {">=": operator.ge, "<=": operator.le, "==": operator.eq, "!=": operator.ne, ">": operator.gt, "<": operator.lt}
@@ -56,7 +56,7 @@ def _mask(samples: pa.Table, clause: str) -> pa.ChunkedArray:
 
 def query_keys(regions_parquet: Path, expression: str) -> list[str]:
     """Sample keys (sorted) whose statistics satisfy ``expression``."""
-    samples = per_sample(pq.read_table(regions_parquet))
+    samples = per_sample(read_table(regions_parquet))
     if not expression.strip():
         return samples["key"].to_pylist()
     any_mask = None

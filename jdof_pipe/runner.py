@@ -9,6 +9,7 @@ under a per-part flock, so concurrent runs never build the same part twice at on
 
 from __future__ import annotations
 
+import errno
 import multiprocessing as mp
 import os
 import shutil
@@ -30,6 +31,7 @@ from jdof_pipe.resolve import Node, resolve
 from jdof_pipe.stage import Context
 
 Echo = Callable[[str], None]
+DISK_FULL = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)  # no space, file-size limit, quota
 
 
 @dataclass
@@ -85,8 +87,12 @@ def build_part(ctx: Context, part: str, wait: bool = False) -> str:
             else:
                 ctx.stage.run_part(ctx, part, writer)
             entry.commit_part(writer, time.perf_counter() - t0)
-        except BaseException:
+        except BaseException as exc:
             shutil.rmtree(writer.staging, ignore_errors=True)
+            if isinstance(exc, OSError) and exc.errno in DISK_FULL:
+                what = exc.filename or f"its files in {entry.path}"
+                raise UserError(f"stage {ctx.stage.name} part {part}: {os.strerror(exc.errno)} while writing {what}; "
+                                "the part was discarded (free space or raise the limit, then rerun)") from None
             raise
     return "built"
 
@@ -203,6 +209,18 @@ def shard_from_env(shard_index: int | None, num_shards: int | None) -> tuple[int
     return shard_index, num_shards
 
 
+def check_cache_root(root: Path) -> None:
+    """Create ``root`` if needed and prove it writable; a UserError naming it otherwise (a path under
+    a regular file, a read-only mount, no permission, a full disk)."""
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        probe = root / f".write-probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise UserError(f"{root}: cache root is not writable ({exc.strerror or exc})") from None
+
+
 def run(manifest: Manifest, registry: Registry, targets: list[str] | None = None, *, shard_index: int = 0,
         num_shards: int = 1, force: bool = False, dry_run: bool = False, workers: int | None = None,
         echo: Echo = print) -> list[StageReport]:
@@ -212,6 +230,8 @@ def run(manifest: Manifest, registry: Registry, targets: list[str] | None = None
     sharded = num_shards > 1
     if force and sharded:
         raise UserError("--force cannot be combined with --shard-index (other shards' work would be lost)")
+    if not dry_run:
+        check_cache_root(Path(manifest.cache_root))
     reports = []
     for name, node in nodes.items():
         if force and name in wanted and node.entry.path.exists() and not dry_run:
@@ -221,9 +241,15 @@ def run(manifest: Manifest, registry: Registry, targets: list[str] | None = None
             raise UserError(f"stage {name} (needed by {', '.join(sorted(wanted))}) is not complete; "
                             "a sharded run does not build upstream stages")
         inputs = {role: nodes[up].entry for role, up in node.inputs.items()}
-        rep = run_node(node, inputs, manifest, shard_index=shard_index if name in wanted else 0,
-                       num_shards=num_shards if name in wanted else 1, workers=n_workers,
-                       dry_run=dry_run, echo=echo)
+        try:
+            rep = run_node(node, inputs, manifest, shard_index=shard_index if name in wanted else 0,
+                           num_shards=num_shards if name in wanted else 1, workers=n_workers,
+                           dry_run=dry_run, echo=echo)
+        except OSError as exc:  # meta.json or the completion step: parts name themselves in build_part
+            if exc.errno not in DISK_FULL:
+                raise
+            raise UserError(f"stage {name}: {os.strerror(exc.errno)} while writing {exc.filename or 'its entry'}"
+                            "; complete parts are kept (free space or raise the limit, then rerun)") from None
         reports.append(rep)
         if not dry_run and rep.complete and not rep.built and not rep.skipped:
             echo(f"{name} {node.key}: complete (nothing to do)")

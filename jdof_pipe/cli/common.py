@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -11,6 +12,11 @@ import click
 from jdof_pipe.errors import StageFailed, UserError
 from jdof_pipe.manifest import Manifest, load_manifest
 from jdof_pipe.registry import Registry
+
+# OpenCV logs its own warnings about broken images to stderr ("[ WARN:0@0.03] global grfmt_png.cpp
+# ..."); the readers already turn every undecodable image into a UserError naming it, so the CLI keeps
+# stderr to that one line. (Set before cv2 is first imported; pool workers inherit it.)
+os.environ.setdefault("OPENCV_LOG_LEVEL", "SILENT")
 
 
 class Group(click.Group):

@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from jdof_pipe.cache.entry import Entry
 from jdof_pipe.npzio import load_npz
+from jdof_pipe.parquetio import read_table
 
 INDEX_SCHEMA = pa.schema([
     ("key", pa.string()), ("part", pa.string()), ("drive", pa.string()), ("frame", pa.int64()),
@@ -32,9 +32,10 @@ def gt_protocol(entry: Entry) -> str:
 
 
 def index_rows(entry: Entry, part: str | None = None) -> list[dict[str, Any]]:
-    """Index rows of one part (from ``index/<part>.parquet``) or of the whole entry (``index.parquet``)."""
-    path = entry.file("index.parquet" if part is None else f"index/{part}.parquet")
-    return pq.read_table(path).to_pylist()
+    """Index rows of one part (from ``index/<part>.parquet``) or of the whole entry (``index.parquet``);
+    the file's sha256 is checked against the entry's marker (a UserError naming it if it changed)."""
+    rel = "index.parquet" if part is None else f"index/{part}.parquet"
+    return read_table(entry.file(rel), sha256=entry.files().get(rel)).to_pylist()
 
 
 def load_part(entry: Entry, part: str) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
