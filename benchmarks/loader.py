@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import shutil
 import tarfile
 import tempfile
@@ -29,6 +28,7 @@ import cv2
 import numpy as np
 import torch
 
+from _machine import cores, cpu_model  # benchmarks/ is on sys.path when run as a script
 from jdof_pipe.data.stream import TripletStream
 from jdof_pipe.data.tarwriter import write_shard
 
@@ -96,15 +96,7 @@ def best_rates(fns: list[Callable[[], int]], repeats: int) -> list[float]:
 
 
 def machine() -> str:
-    model = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{model}, {os.cpu_count()} cores ({len(os.sched_getaffinity(0))} usable), 1 thread used"
+    return f"{cpu_model()}, {cores()}, 1 thread used"
 
 
 def main() -> None:

@@ -31,6 +31,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
+from _machine import cpu_model  # benchmarks/ is on sys.path when run as a script
 from jdof_pipe.segmentation import segment_motion  # noqa: E402
 from jdof_pipe.segmentation.edges import core_mask  # noqa: E402
 from jdof_pipe.segmentation.regions import label_regions  # noqa: E402
@@ -40,16 +41,6 @@ from jdof_pipe.segmentation.workspace import workspace  # noqa: E402
 
 H, W = 352, 1216
 DRIVE = "kitti_raw/2011_09_26/2011_09_26_drive_0013_sync/image_02/data"
-
-
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def load_flow() -> tuple[np.ndarray, str]:

@@ -22,13 +22,13 @@ residual, hybrid), and prints per row:
 from __future__ import annotations
 
 import argparse
-import platform
 import time
 from collections.abc import Callable
 
 import cv2
 import numpy as np
 
+from _machine import cpu_model  # benchmarks/ is on sys.path when run as a script
 from jdof_pipe.flow.dis import PRESETS, DisFlow
 from jdof_pipe.manifest import load_manifest
 from jdof_pipe.registry import Registry
@@ -75,7 +75,7 @@ def main() -> None:
     t0 = time.perf_counter()
     scores = score_world(root, sources, modes, min_area=min_area, min_motion=args.min_motion)
     frames = len(next(iter(scores.values())).kept)
-    print(f"machine: {platform.processor() or platform.machine()}; {frames} frames of {root}; "
+    print(f"machine: {cpu_model()}; {frames} frames of {root}; "
           f"configured mode: {seg.get('mode', 'paper')}; min_area {min_area} (at 352x1216, scaled); "
           f"min motion {args.min_motion} px; DIS finest scale "
           f"{args.dis_finest_scale if args.dis_finest_scale is not None else 'preset'}; "

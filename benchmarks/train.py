@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import sys
 import tempfile
@@ -37,6 +36,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from _machine import cpu_model  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 from jdof_pipe.checkpoint import load_checkpoint  # noqa: E402
 from jdof_pipe.data.stream import TripletStream, join_npz, npz_lookup  # noqa: E402
 from jdof_pipe.data.tarwriter import write_shard  # noqa: E402
@@ -54,14 +54,7 @@ from jdof_pipe.train.step import train_step  # noqa: E402
 
 
 def machine(device: torch.device) -> str:
-    model = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    model = cpu_model()
     gpu = f", GPU {torch.cuda.get_device_name(device)}" if device.type == "cuda" else ""
     return (f"{model}, {os.cpu_count()} cores, torch {torch.__version__}, {torch.get_num_threads()} "
             f"threads{gpu}; device {device}")

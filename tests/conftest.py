@@ -32,3 +32,19 @@ def _isolated_cache_env(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("JDOF_CACHE", raising=False)
     monkeypatch.delenv("SLURM_ARRAY_TASK_ID", raising=False)
     monkeypatch.delenv("SLURM_ARRAY_TASK_COUNT", raising=False)
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """One intra-op thread for torch tests (restored afterwards): on the shared 2-core machine, spinning
+    threads made small-tensor tests up to 50x slower. Never imports torch for tests that don't use it."""
+    import sys
+
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

@@ -18,16 +18,6 @@ from jdof_pipe.geometry import (axis_angle_to_matrix, backproject, flow_from_dep
                                 pose_vec_to_mat, project, resize_flow, scale_intrinsics)
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Intra-op threads spin against other processes on the shared 2-core machine (a 50x slowdown
-    seen here); these tensors are small, so one thread is fastest. Restored afterwards."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def kitti_like_K(h: int, w: int) -> np.ndarray:
     """monodepth2's normalised KITTI intrinsics scaled to (h, w)."""
     return np.array([[0.58 * w, 0, 0.5 * w], [0, 1.92 * h, 0.5 * h], [0, 0, 1]], dtype=np.float64)

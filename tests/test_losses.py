@@ -12,16 +12,6 @@ from jdof_pipe.losses import (build_region_batch, composite, disparity_smoothnes
                               sum_over_regions)
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Intra-op threads spin against other processes on the shared 2-core machine (a 50x slowdown
-    seen here); these tensors are small, so one thread is fastest. Restored afterwards."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 C1, C2 = 0.01 ** 2, 0.03 ** 2
 
 

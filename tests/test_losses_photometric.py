@@ -11,22 +11,11 @@ import functools
 import math
 
 import numpy as np
-import pytest
 import torch
 
 from jdof_pipe.geometry import flow_from_depth_pose
 from jdof_pipe.losses import (build_region_batch, flow_photometric_loss, masks_from_labels,
                               region_photometric_loss, synthesize_flow)
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Intra-op threads spin against other processes on the shared 2-core machine (a 50x slowdown
-    seen here); these tensors are small, so one thread is fastest. Restored afterwards."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 H, W = 48, 160

@@ -10,16 +10,6 @@ from jdof_pipe.losses import JointLossConfig, build_region_batch, joint_objectiv
 from jdof_pipe.models import JointNets, JointOutputs, ModelConfig, joint_forward
 
 
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Intra-op threads spin against other processes on the shared 2-core machine (a 50x slowdown
-    seen here); these tensors are small, so one thread is fastest. Restored afterwards."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 TINY = {"preset": "demo", "depth": {"widths": [3, 4, 4, 4, 4]}, "flow": {"widths": [3, 4, 4, 4, 4]},
         "pose": {"widths": [2, 3, 4, 4, 4], "head_width": 4}}
 H, W = 32, 64

@@ -31,14 +31,6 @@ TINY = {"preset": "demo", "depth": {"widths": [3, 4, 4, 4, 4]}, "flow": {"widths
 H, W = 32, 48
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def config(**kw) -> TrainConfig:
     params = {**STAGE.defaults(), "models": TINY, "batch_size": 2, **kw}
     return TrainConfig.from_params(params)
