@@ -2,6 +2,12 @@
 # (hood cropped) -> DIS flow -> motion masks -> joint training. Its checkpoint initialises KITTI training.
 #   export CITYSCAPES=/data/cityscapes     # holds leftImg8bit_sequence/ and camera/
 #   jdof-pipe validate manifests/kitti-cityscapes-pretrain.yaml
+# Chaining to KITTI (one manifest per dataset): run this manifest's train to completion; its checkpoint is
+# <cache>/train/<key>/checkpoint.pt (`jdof-pipe plan -m manifests/kitti-cityscapes-pretrain.yaml --json`
+# gives the train entry's path). Then start the KITTI run from those weights by adding to the train params
+# of manifests/kitti-eigen-zhou.yaml
+#   init_checkpoint: "${CS_PRETRAIN}"      # export CS_PRETRAIN=<that entry>/checkpoint.pt
+# (fresh optimisers, schedulers and epoch 0; the KITTI train key hashes the file's bytes).
 name: kitti-cityscapes-pretrain
 seed: 0
 datasets:

@@ -12,7 +12,10 @@ Outputs:   ``checkpoint.pt``  kind train: the three nets, optimisers, schedulers
                               refreshed [stage, key] entries
 Parts:     one, ``model``. ``distributed``: under torchrun every rank trains (DDP), rank 0 commits.
            Resume: work checkpoints in ``<entry>/work/last.pt`` (every ``checkpoint_every`` steps
-           and at each epoch end); a rerun after a crash continues from there.
+           and at each epoch end); a rerun after a crash continues from there. SIGUSR2 (SLURM's
+           ``--signal``) checkpoints at the next step and exits 75 (``jdof_pipe.train.preempt``).
+           ``init_checkpoint``: a fresh run starts from another train checkpoint's weights; its
+           sha256 is keyed, not its path (``jdof_pipe.train.init_weights``).
 Resources: the whole machine (a GPU on a cluster; ``srun torchrun`` across nodes).
 """
 
@@ -55,6 +58,9 @@ PARAMS = {
                     keyed=False),
     "amp": Param(True, bool, "bf16 autocast and channels_last on GPU (ignored on CPU)", keyed=False),
     "seed_offset": Param(0, int, "added to the manifest seed for init, data order and noise"),
+    "init_checkpoint": Param(None, (str, type(None)), "a train checkpoint.pt whose network weights start a fresh "
+                             "run (not its optimisers or epoch; e.g. Cityscapes -> KITTI); its sha256 is keyed, "
+                             "not its path", keyed=False),
 }
 
 
@@ -68,6 +74,15 @@ def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
     from jdof_pipe.models import ModelConfig
 
     ModelConfig.from_dict(params["models"], where=manifest.where("stages", "train", "params", "models"))
+
+
+def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
+    if not params.get("init_checkpoint"):
+        return {}
+    from jdof_pipe.cache.keys import sha256_file
+    from jdof_pipe.train.init_weights import init_path
+
+    return {"init_checkpoint_sha256": sha256_file(init_path(params["init_checkpoint"], manifest))}
 
 
 def _run_part(ctx: Context, part: str, writer: PartWriter) -> None:
@@ -86,5 +101,6 @@ STAGE = Stage(
     name="train", version="1", doc="joint DepthNet/PoseNet/FlowNet training with periodic mask refresh (DDP)",
     params=PARAMS, outputs=["checkpoint.pt", "flownet.pt", "metrics.csv", "curves.png", "summary.json"],
     parts=lambda ctx: ["model"], run_part=_run_part, finalize=_finalize, inputs=_inputs, validate=_validate,
+    key_extra=_key_extra,
     resources=Resources(cpus=8, gpus=1, mem="32G", time="24:00:00"), sharded=False, distributed=True,
 )

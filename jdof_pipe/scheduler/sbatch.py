@@ -13,6 +13,10 @@ node here). Preemption: ``#SBATCH --signal=B:USR2@S`` warns the batch shell ``S`
 the time limit; its trap forwards USR2 to every process of the job steps (``scancel --signal``,
 torchrun's workers included: the launcher itself ignores USR2), waits for the workers to checkpoint
 and exit, then ``scontrol requeue``s the job (``--requeue``), which resumes from the checkpoint.
+The job is also requeued when the signal reached only the steps (``scancel --signal=USR2 JOB``
+without ``--batch``): a preempted trainer exits 75 and leaves ``<entry>/work/preempted``
+(:mod:`jdof_pipe.train.preempt`; torchrun reports its workers' 75 as 1, hence the marker, which the
+script removes before each attempt so a stale one never requeues a failing job).
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from pathlib import Path
 
 from jdof_pipe.scheduler.tasks import TaskPlan, compress_ids
 from jdof_pipe.stage import Resources
+from jdof_pipe.train.preempt import EXIT_CODE as PREEMPTED_EXIT, MARKER as PREEMPTED_MARKER
 
 DEFAULT_SIGNAL_SECONDS = 300
 DEFAULT_RDZV_PORT = 29500
@@ -101,9 +106,11 @@ def _single_body(spec: JobSpec) -> list[str]:
 
 def _distributed_body(spec: JobSpec) -> list[str]:
     nproc = spec.resources.gpus or spec.resources.cpus
+    marker = _q(spec.entry_dir / "work" / PREEMPTED_MARKER)
     return [
         'head=$(scontrol show hostnames "$SLURM_JOB_NODELIST" | head -n 1)',
         "preempted=0",
+        f"rm -f {marker}  # written by a trainer that checkpointed and exited on USR2",
         "on_usr2() {  # time limit near: make every rank checkpoint and exit, then requeue",
         '  preempted=1; echo "jdof-pipe: USR2 at $(date -Is): forwarding to the job steps"',
         '  scancel --signal=USR2 "$SLURM_JOB_ID" || true',
@@ -119,7 +126,7 @@ def _distributed_body(spec: JobSpec) -> list[str]:
         '  rc=0; wait "$pid" || rc=$?',
         '  kill -0 "$pid" 2>/dev/null || break',
         "done",
-        'if [ "$preempted" = 1 ]; then',
+        f'if [ "$preempted" = 1 ] || [ "$rc" = {PREEMPTED_EXIT} ] || [ -e {marker} ]; then',
         '  echo "jdof-pipe: workers exited ($rc) after USR2; requeueing job $SLURM_JOB_ID"',
         '  scontrol requeue "$SLURM_JOB_ID"',
         "  exit 0",

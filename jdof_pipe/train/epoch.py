@@ -1,4 +1,5 @@
-"""One epoch of optimiser steps: timing, logging, progress bar and step-cadence checkpoints."""
+"""One epoch of optimiser steps: timing, logging, progress bar, step-cadence checkpoints and the
+preemption check (:mod:`jdof_pipe.train.preempt`) at each step boundary."""
 
 from __future__ import annotations
 
@@ -19,10 +20,16 @@ from jdof_pipe.train.state import TrainState
 from jdof_pipe.train.step import train_step
 
 
+def _never_preempted() -> None:
+    pass
+
+
 @dataclass
 class Trainer:
     """What every step needs. ``checkpoint()`` saves a work checkpoint at the current state (a
-    collective under DDP: every rank calls it at the same step)."""
+    collective under DDP: every rank calls it at the same step); ``stop_if_preempted()``, called
+    by every rank after each step but an epoch's last, checkpoints and raises ``Preempted`` when any
+    rank got the preemption signal."""
 
     cfg: TrainConfig
     env: DistEnv
@@ -31,6 +38,7 @@ class Trainer:
     state: TrainState
     log: MetricsLog | None
     checkpoint: Callable[[], None]
+    stop_if_preempted: Callable[[], None] = _never_preempted
 
 
 def run_epoch(tr: Trainer, batches: Iterable[dict], total_steps: int, num_samples: int) -> list[dict]:
@@ -67,6 +75,8 @@ def run_epoch(tr: Trainer, batches: Iterable[dict], total_steps: int, num_sample
                 tr.log.append(row)
             bar.set_postfix(ph=f"{terms['ph']:.4f}", flow=f"{terms['flow_net']:.3f}", refresh=False)
             bar.update(1)
+            if k + 1 < total_steps:
+                tr.stop_if_preempted()  # a collective under DDP: every rank, every step
             if cfg.checkpoint_every and st.step % cfg.checkpoint_every == 0 and k + 1 < total_steps:
                 tr.checkpoint()
     finally:

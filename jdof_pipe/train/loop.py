@@ -4,6 +4,9 @@ Order of one epoch e: refresh the masks if ``refresh_every`` says so (from the F
 after epoch e-1), record which mask entry epoch e reads, stream its samples (resuming mid-epoch
 from the checkpoint's reader state), step; at the end step the lr schedulers and save an
 epoch-end checkpoint. Under torchrun every rank runs this; rank 0 writes checkpoints and logs.
+SIGUSR2 (preemption) is caught for the whole run: at the next step boundary (after a step, at an
+epoch start, after a refresh) the ranks agree, checkpoint and exit 75 (:mod:`.preempt`). A fresh
+run with ``init_checkpoint`` starts from that file's network weights (:mod:`.init_weights`).
 """
 
 from __future__ import annotations
@@ -14,10 +17,12 @@ from typing import Any
 from jdof_pipe.errors import UserError
 from jdof_pipe.models import JointNets
 from jdof_pipe.stage import Context, PartWriter
+from jdof_pipe.train import preempt
 from jdof_pipe.train.checkpointing import WORK_NAME, load_work, restore, save_work, train_payload
 from jdof_pipe.train.config import TrainConfig
 from jdof_pipe.train.ddp import DistEnv, barrier, gather_objects, init_distributed, place, shutdown, wrap
 from jdof_pipe.train.epoch import Trainer, run_epoch
+from jdof_pipe.train.init_weights import init_path, load_init_weights
 from jdof_pipe.train.malloc import keep_freed_memory
 from jdof_pipe.train.metrics_log import MetricsLog
 from jdof_pipe.train.optim import build_optimizers, step_schedulers
@@ -36,19 +41,29 @@ def work_dir(ctx: Context) -> Path:
 def train(ctx: Context, writer: PartWriter) -> dict[str, Any] | None:
     """Run (or resume) the whole training; rank 0 writes the outputs and returns the summary."""
     cfg = TrainConfig.from_params(ctx.params)
-    env = init_distributed(cfg.device, cfg.amp)
-    try:
-        return _train(ctx, writer, cfg, env)
-    finally:
-        shutdown(env)
+    with preempt.catching() as flag:
+        env = init_distributed(cfg.device, cfg.amp)
+        try:
+            return _train(ctx, writer, cfg, env, flag)
+        finally:
+            shutdown(env)
 
 
-def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv) -> dict[str, Any] | None:
+def _init_weights(ctx: Context, nets: JointNets) -> None:
+    """``init_checkpoint`` (a fresh run only): the file the entry's key hashed."""
+    if ctx.params.get("init_checkpoint"):
+        expect = (ctx.entry.meta() or {}).get("extra", {}).get("init_checkpoint_sha256")
+        load_init_weights(nets, init_path(ctx.params["init_checkpoint"], ctx.manifest), expect)
+
+
+def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
+           flag: preempt.PreemptFlag) -> dict[str, Any] | None:
     seed = ctx.seed + cfg.seed_offset
     if seed < 0:
         raise UserError(f"manifest seed + stages.train.params.seed_offset must be >= 0, got {seed}")
     work = work_dir(ctx)
     work.mkdir(parents=True, exist_ok=True)
+    preempt.clear_marker(work, env.is_main)
     if env.device.type == "cpu":
         keep_freed_memory()  # no page-fault storm from re-mmapping the big per-step tensors
     seed_all(seed)  # the same initial weights on every rank
@@ -64,6 +79,7 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv) -> 
                             f"{env.world_size}; resume with the same number of processes")
         restore_rng(payload["rng"][env.rank])
     else:
+        _init_weights(ctx, nets)
         seed_all(seed + 1000003 * env.rank)  # per-rank random streams from here on
     tnets = wrap(nets, env)
     log = MetricsLog(work / "metrics.csv", keep=state.metrics_rows, tensorboard=work / "tb") if env.is_main else None
@@ -82,9 +98,22 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv) -> 
             save_work(work, train_payload(nets, optims, scheds, state, rng, cfg))
         barrier(env)
 
-    trainer = Trainer(cfg, env, tnets, optims, state, log, checkpoint)
+    def stop_if_preempted(save: bool = True) -> None:
+        """Every rank, at a step boundary: if any rank got the signal, checkpoint (unless the state
+        on disk is already this one) and exit."""
+        if not flag.agreed(env):
+            return
+        if save:
+            checkpoint()
+        text = preempt.message(flag, state.epoch, state.step, work / WORK_NAME)
+        preempt.announce(text, work, env.is_main)
+        barrier(env)
+        raise preempt.Preempted(text)
+
+    trainer = Trainer(cfg, env, tnets, optims, state, log, checkpoint, stop_if_preempted)
     try:
         for epoch in range(state.epoch, cfg.epochs):
+            stop_if_preempted(save=state.consumed == 0)  # mid-epoch: just resumed from that checkpoint
             if cfg.refreshes_at(epoch) and state.refreshed_for < epoch:
                 flow, segment = refresh_masks(ctx.manifest, shards, nets.flow, cfg.models, epoch, work, env,
                                               ctx.extra.get("registry"))
@@ -92,6 +121,7 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv) -> 
                 for pair in (["flow", flow.key], ["segment", segment.key]):
                     if pair not in state.produces:
                         state.produces.append(pair)
+                stop_if_preempted()
             state.mask_history[str(epoch)] = state.mask_key or "-"
             stream = make_stream(shards, seed, epoch, cfg.batch_size, env, segment, state.reader)
             current["stream"] = stream
@@ -113,3 +143,4 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv) -> 
 def cleanup_work(ctx: Context) -> None:
     """After the entry is complete: drop the resume checkpoint (the outputs hold the final state)."""
     (work_dir(ctx) / WORK_NAME).unlink(missing_ok=True)
+    preempt.clear_marker(work_dir(ctx), True)

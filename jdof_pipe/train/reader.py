@@ -17,6 +17,7 @@ from jdof_pipe.data.shard_entry import shard_list
 from jdof_pipe.data.stream import TripletStream, join_npz, npz_lookup
 from jdof_pipe.train.batch import collate
 from jdof_pipe.train.ddp import DistEnv
+from jdof_pipe.train.preempt import ignore_in_worker
 
 
 def label_lookup(segment: Entry) -> dict[str, tuple[str, str]]:
@@ -39,9 +40,11 @@ def make_stream(shards: Entry, seed: int, epoch: int, batch_size: int, env: Dist
 
 
 def make_loader(stream: TripletStream, batch_size: int, num_workers: int, env: DistEnv) -> DataLoader:
-    """A DataLoader that returns the stream's batches in order (workers deal chunks round-robin)."""
+    """A DataLoader that returns the stream's batches in order (workers deal chunks round-robin);
+    its workers ignore the preemption signal (SLURM sends it to every process of the step)."""
     return DataLoader(stream, batch_size=batch_size, num_workers=num_workers, collate_fn=collate,
                       pin_memory=env.device.type == "cuda", persistent_workers=False,
+                      worker_init_fn=ignore_in_worker if num_workers > 0 else None,
                       prefetch_factor=4 if num_workers > 0 else None)
 
 
