@@ -18,7 +18,12 @@ stages:
     params: {dataset: synthetic, split: demo/train_files.txt, width: 416, height: 128, samples_per_shard: 16}
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
   flow:
-    params: {source: dis, dis_preset: medium}
+    # DIS medium, tracked down to full resolution with 4 px patches at every pixel, no patch mean
+    # normalisation (constant lighting here) and a lighter refinement smoothness: at 416x128 the
+    # preset smears the cars' flow into their surroundings (chosen on a second world, seed_offset 1;
+    # benchmarks/segment_iou.py; the flow stage takes about 20 s instead of 10 s)
+    params: {source: dis, dis_preset: medium, dis_finest_scale: 0, dis_patch_size: 4, dis_patch_stride: 1,
+             dis_mean_normalization: false, dis_refine_alpha: 10.0}
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
   segment:
     params: {mode: paper, min_area: 3000}

@@ -4,7 +4,8 @@ Inputs:    ``shards`` -> the ``shard`` stage's entry; with ``source: pretrain`` 
            ``flow-pretrain`` stage's entry.
 Params:    ``source`` (``dis`` needs no training; ``checkpoint`` uses a FlowNet checkpoint file, whose
            sha256 enters the cache key; ``pretrain`` the ``flow-pretrain`` stage's FlowNet),
-           ``dis_preset``, ``checkpoint``, ``batch_size``, ``device``.
+           ``dis_preset`` and the ``dis_<option>`` overrides of single DIS settings
+           (:mod:`jdof_pipe.flow.dis`; null = the preset's), ``checkpoint``, ``batch_size``, ``device``.
 Outputs:   ``flow/<part>.npz``  one array per sample key, (H, W, 2) float16 pixels at the working size
            ``summary.json``     the source and the mean flow magnitude per part
 Resources: 1 cpu per part for DIS; a GPU for the checkpoint source on a cluster.
@@ -25,6 +26,24 @@ PARAMS = {
     "source": Param("dis", str, "flow source: OpenCV DIS, a FlowNet checkpoint file, or the flow-pretrain stage",
                     choices=("dis", "checkpoint", "pretrain")),
     "dis_preset": Param("medium", str, "DIS preset", choices=("ultrafast", "fast", "medium")),
+    # DIS overrides (jdof_pipe.flow.dis.OPTIONS), null = the preset's value. They enter the cache key
+    # through _key_extra, and only when set: a manifest that sets none keeps its flow entry's key.
+    "dis_finest_scale": Param(None, (int, type(None)), "finest pyramid level DIS refines on (0 = full "
+                              "resolution; medium: 1)", minimum=0, keyed=False),
+    "dis_patch_size": Param(None, (int, type(None)), "DIS patch size, px (medium: 8)", minimum=1, keyed=False),
+    "dis_patch_stride": Param(None, (int, type(None)), "DIS patch stride, px (medium: 3)", minimum=1, keyed=False),
+    "dis_iterations": Param(None, (int, type(None)), "DIS gradient-descent iterations per patch (medium: 25)",
+                            minimum=1, keyed=False),
+    "dis_refine_iterations": Param(None, (int, type(None)), "DIS variational refinement iterations per level "
+                                   "(medium: 5; 0 = none)", minimum=0, keyed=False),
+    "dis_refine_alpha": Param(None, (float, type(None)), "DIS refinement smoothness weight (medium: 20)",
+                              minimum=0, keyed=False),
+    "dis_refine_gamma": Param(None, (float, type(None)), "DIS refinement gradient-constancy weight (medium: 10)",
+                              minimum=0, keyed=False),
+    "dis_refine_delta": Param(None, (float, type(None)), "DIS refinement colour-constancy weight (medium: 5)",
+                              minimum=0, keyed=False),
+    "dis_mean_normalization": Param(None, (bool, type(None)), "DIS patch mean normalisation (medium: true; "
+                                    "robust to lighting changes)", keyed=False),
     "checkpoint": Param(None, (str, type(None)), "FlowNet checkpoint (.pt) for source: checkpoint "
                         "(its sha256 is keyed, not its path)", keyed=False),
     "batch_size": Param(8, int, "FlowNet batch size", minimum=1, keyed=False),
@@ -43,6 +62,15 @@ def _checkpoint_path(params: Mapping[str, Any], manifest: Manifest) -> Path:
 
 
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
+    if params["source"] == "dis":
+        from jdof_pipe.flow.dis import DisFlow, stage_options
+
+        try:  # a bad value or combination fails at plan time, naming the manifest key
+            DisFlow.from_params(params)
+        except UserError as exc:
+            raise UserError(f"{manifest.where('stages', 'flow', 'params')}: {exc}") from None
+        options = stage_options(params)
+        return {"dis_options": options} if options else {}
     if params["source"] != "checkpoint":
         return {}
     path = _checkpoint_path(params, manifest)
@@ -81,7 +109,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     if p["source"] == "dis":
         from jdof_pipe.flow.dis import DisFlow
 
-        dis = DisFlow(p["dis_preset"])
+        dis = DisFlow.from_params(p)
         flows = {s["key"]: dis(s["cur"], s["next"]) for s in samples}
     else:
         from jdof_pipe.flow.checkpoint import CheckpointFlow
@@ -97,7 +125,11 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
 
 def _finalize(ctx: Context, w: PartWriter) -> None:
     stats = {p: json.loads(ctx.entry.file(f"stats/{p}.json").read_text()) for p in ctx.entry.parts()}
-    source = {"dis": f"dis {ctx.params['dis_preset']}", "pretrain": f"flow-pretrain {ctx.inputs.get('flownet')}",
+    from jdof_pipe.flow.dis import stage_options
+
+    options = "".join(f" {k}={v}" for k, v in stage_options(ctx.params).items())
+    source = {"dis": f"dis {ctx.params['dis_preset']}{options}",
+              "pretrain": f"flow-pretrain {ctx.inputs.get('flownet')}",
               "checkpoint": f"checkpoint {ctx.params['checkpoint']}"}[ctx.params["source"]]
     w.path("summary.json").write_text(json.dumps({"source": source, "parts": stats}, indent=1) + "\n")
 

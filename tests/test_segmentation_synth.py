@@ -2,7 +2,8 @@
 
 A tiny world is built through the real ``synth`` stage with the demo manifest's car and ego
 parameters (fewer drives and frames); the demo manifest's segment mode is scored with
-``jdof_pipe.segmentation.evaluate`` on the exact GT flow and on OpenCV DIS flow.
+``jdof_pipe.segmentation.evaluate`` on the exact GT flow, on OpenCV DIS flow with the demo's flow
+stage settings (``DisFlow.from_params``) and on the bare DIS ``medium`` preset.
 """
 
 from __future__ import annotations
@@ -53,8 +54,10 @@ def world(tmp_path_factory: pytest.TempPathFactory, demo: dict) -> Path:
 @pytest.fixture(scope="module")
 def scores(world: Path, demo: dict) -> dict[tuple[str, str], Tally]:
     seg = demo["stages"]["segment"]["params"]
-    dis = DisFlow(demo["stages"].get("flow", {}).get("params", {}).get("dis_preset", "medium"))
-    sources = {"gt": lambda f: f.flow, "dis": lambda f: dis(f.rgb, f.rgb_next)}
+    flow_params = demo["stages"].get("flow", {}).get("params", {})
+    dis, preset = DisFlow.from_params(flow_params), DisFlow(flow_params.get("dis_preset", "medium"))
+    sources = {"gt": lambda f: f.flow, "dis": lambda f: dis(f.rgb, f.rgb_next),
+               "preset": lambda f: preset(f.rgb, f.rgb_next)}
     modes = {"configured": {"mode": seg.get("mode", "paper"), "threshold": seg.get("threshold", 0.5)}}
     return score_world(world, sources, modes, min_area=seg.get("min_area", 3000))
 
@@ -100,9 +103,20 @@ def test_dis_flow_keeps_the_static_background(scores: dict[tuple[str, str], Tall
     assert s["kept"] >= STATIC_TARGET, s
 
 
-@pytest.mark.xfail(strict=True, reason="issue 5 acceptance not met: DIS 'medium' flow at 416x128 misses or "
-                   "smears most cars (mean IoU ~0.1; even thresholding |DIS - GT static flow| per pixel "
-                   "reaches only ~0.25); see benchmarks/segment_iou.py")
+def test_demo_dis_settings_find_the_cars_the_preset_misses(scores: dict[tuple[str, str], Tally]) -> None:
+    # medium at 416 x 128 (8 px patches, half-resolution finest level, mean normalisation) smears
+    # the cars' flow into the background: the demo's flow settings find several times more of them
+    tuned, preset = scores[("dis", "configured")].summary(), scores[("preset", "configured")].summary()
+    assert tuned["mean_iou"] >= preset["mean_iou"] + 0.15, (tuned, preset)
+    assert tuned["hit_rate"] >= 2 * preset["hit_rate"] and tuned["hit_rate"] > 0.2, (tuned, preset)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "issue 5 acceptance not met on DIS: with the demo's DIS settings the mean IoU is ~0.38 (demo "
+    "world; bare medium ~0.10), exact GT ~0.69. What is left are DIS errors of 1.5-3+ px along the "
+    "cars' outlines (smearing, occlusions) and on fast near cars, which open the outlines; even exact "
+    "flow on every pixel visible in both frames, occluded pixels filled in, reaches only ~0.63, so "
+    "0.6 needs a practically exact two-frame flow (benchmarks/segment_iou.py)"))
 def test_dis_flow_finds_the_moving_cars(scores: dict[tuple[str, str], Tally]) -> None:
     s = scores[("dis", "configured")].summary()
     assert s["mean_iou"] >= 0.6, s
