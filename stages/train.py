@@ -47,6 +47,11 @@ PARAMS = {
                                        "epochs (0 = the paper: constant lambda)", minimum=0),
     "smoothness_weight": Param(0.0, float, "edge-aware disparity smoothness weight, w / 2**s per scale "
                                "(0 = the paper: none)", minimum=0),
+    "flow_target": Param("flownet", str, "target of L_flow for DepthNet/PoseNet: flownet (the paper: the "
+                         "FlowNet's output) or cached (the flow entry behind the current masks: the flow "
+                         "stage's, e.g. DIS, until the first refresh, then the refreshed FlowNet's; breaks "
+                         "the cold start where an untrained FlowNet pulls depth and pose to zero motion)",
+                         choices=("flownet", "cached")),
     "refresh_every": Param(10, int, "refresh the masks from the current FlowNet every N epochs (0 = never)",
                            minimum=0),
     "checkpoint_every": Param(200, int, "work checkpoint every N steps (0 = only at epoch ends)", minimum=0,

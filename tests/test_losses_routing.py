@@ -103,3 +103,23 @@ def test_objective_values_on_analytic_plane() -> None:
     assert off.terms["flow_dp"] == pytest.approx(0.6 * 2 ** 0.5, abs=1e-3)
     assert off.terms["flow_net"] == pytest.approx(0.6 * 2 ** 0.5, abs=1e-3)
     assert off.depth_pose.item() == pytest.approx(obj.terms["ph"] + 0.1 * 0.6 * 2 ** 0.5, abs=1e-3)
+
+
+def test_flow_target_replaces_the_flownet_output_for_depth_and_pose_only() -> None:
+    """``flow_target`` (e.g. cached DIS flow) is exactly what DepthNet/PoseNet's L_flow compares the
+    synthesised flow with; the FlowNet's own objective still uses its output."""
+    torch.manual_seed(0)
+    nets = JointNets(ModelConfig.from_dict(TINY))
+    frames_t, frames_t1, labels, K = batch()
+    rb = build_region_batch(frames_t, frames_t1, masks_from_labels(labels))
+    out = joint_forward(nets, frames_t, frames_t1, rb.images_t, rb.images_t1)
+    target = torch.randn(2, 2, H, W, generator=torch.Generator().manual_seed(1))
+    with_target = joint_objectives(out, frames_t, frames_t1, K, rb, flow_target=target)
+    swapped = JointOutputs(out.disp_t, out.disp_t1, out.pose_fwd, out.pose_bwd, [target] + out.flows[1:])
+    reference = joint_objectives(swapped, frames_t, frames_t1, K, rb)
+    default = joint_objectives(out, frames_t, frames_t1, K, rb)
+    assert torch.allclose(with_target.depth_pose, reference.depth_pose, rtol=0, atol=1e-6)
+    assert abs(with_target.terms["flow_dp"] - default.terms["flow_dp"]) > 0.1
+    assert torch.equal(with_target.flow, default.flow)  # the FlowNet's objective is unchanged
+    assert grads(with_target.depth_pose, nets.flow) == [None] * len(list(nets.flow.parameters())) or \
+        not nonzero(grads(with_target.depth_pose, nets.flow))

@@ -177,3 +177,16 @@ def test_truncated_shard_or_wrong_count_is_a_user_error(tmp_path: Path) -> None:
     paths[1].write_bytes(data[: len(data) // 2])
     with pytest.raises(UserError, match="shard-001.tar"):
         TripletStream(paths, [3, 3])
+
+
+def test_join_npz_adds_float16_flow_with_its_own_shape_check(tmp_path: Path) -> None:
+    flow = np.random.default_rng(0).normal(size=(H, W, 2)).astype(np.float16)
+    np.savez(tmp_path / "flow.npz", k0000=flow, k0001=flow[..., :1], k0002=flow.astype(np.float32))
+    lookup = npz_lookup([tmp_path / "flow.npz"])
+    sample = {"key": "k0000", "cur": torch.zeros(3, H, W)}
+    (got,) = join_npz([sample], lookup, field="flow", dtype="float16", trailing=(2,))
+    assert got["flow"].dtype == torch.float16 and np.array_equal(got["flow"].numpy(), flow)
+    for key, problem in (("k0001", r"\(8, 12, 1\)"), ("k0002", "float32")):
+        with pytest.raises(UserError, match=rf"flow\.npz: array '{key}' is .*{problem}.* needs float16"):
+            list(join_npz([{"key": key, "cur": torch.zeros(3, H, W)}], lookup, field="flow", dtype="float16",
+                          trailing=(2,)))

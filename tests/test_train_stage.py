@@ -14,6 +14,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 import yaml
@@ -139,6 +140,45 @@ def test_outputs_and_mask_refresh(site: Path) -> None:
     assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
     assert not entry.file("work/last.pt").exists()  # the resume checkpoint is dropped once complete
     assert entry.meta()["summary"]["produces"] == summary["produces"]
+
+
+def test_cached_flow_target_is_the_flow_behind_each_epochs_masks(site: Path, monkeypatch) -> None:
+    """``flow_target: cached``: epoch 0's L_flow target is the flow stage's (DIS) entry, epoch 1's the
+    refreshed FlowNet's entry, sample for sample (the arrays the step received)."""
+    import jdof_pipe.train.step as step_mod
+
+    seen: list[tuple[list[str], torch.Tensor]] = []
+    real = step_mod.joint_objectives
+
+    def spy(out, frames_t, frames_t1, K, regions, config, flow_valid=None, flow_target=None):
+        assert flow_target is not None
+        seen.append((list(current_keys), flow_target.clone()))
+        return real(out, frames_t, frames_t1, K, regions, config, flow_valid, flow_target)
+
+    current_keys: list[str] = []
+    real_paper = step_mod.paper_objectives
+
+    def paper(nets, batch, *a, **k):
+        current_keys[:] = batch.keys
+        return real_paper(nets, batch, *a, **k)
+
+    monkeypatch.setattr(step_mod, "joint_objectives", spy)
+    monkeypatch.setattr(step_mod, "paper_objectives", paper)
+    m = load_manifest(manifest(site, False, flow_target="cached"), REG)
+    run(m, REG, ["train"], workers=1, echo=quiet)
+    nodes = resolve(m, REG, ["train"])
+    summary = json.loads(nodes["train"].entry.file("summary.json").read_text())
+    (_, refreshed_flow), _ = summary["produces"]
+    assert len(seen) == 4  # 2 epochs x 2 steps
+    for i, (keys, target) in enumerate(seen):
+        flow_entry = nodes["flow"].entry if i < 2 else Entry(m.cache_root, "flow", refreshed_flow)
+        arrays = {}
+        for part in flow_entry.parts():
+            with np.load(flow_entry.file(f"flow/{part}.npz"), allow_pickle=False) as z:
+                arrays.update({k: z[k] for k in z.files})
+        for key, t in zip(keys, target):
+            assert np.array_equal(t.permute(1, 2, 0).numpy(), arrays[key].astype(np.float32)), (i, key)
+    assert not torch.equal(seen[0][1], seen[2][1]) or seen[0][0] != seen[2][0]
 
 
 def test_monodepth2_baseline_needs_no_masks(site: Path) -> None:

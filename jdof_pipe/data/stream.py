@@ -237,9 +237,11 @@ def npz_lookup(paths: Iterable[str | Path]) -> dict[str, tuple[str, str]]:
 
 
 def join_npz(
-    samples: Iterable[Sample], lookup: Mapping[str, tuple[str, str]], field: str = "labels"
+    samples: Iterable[Sample], lookup: Mapping[str, tuple[str, str]], field: str = "labels",
+    dtype: str = "uint8", trailing: tuple[int, ...] = (),
 ) -> Iterator[Sample]:
-    """Add ``sample[field]`` = the (H, W) uint8 array ``lookup[key]`` names, as a tensor.
+    """Add ``sample[field]`` = the array ``lookup[key]`` names, as a tensor: ``(H, W) + trailing``
+    of ``dtype`` (labels: uint8 (H, W); the flow stage's flow: float16 (H, W, 2)).
 
     A step for ``TripletStream(steps=[partial(join_npz, lookup=...)])``. The array must match the
     frames' (H, W); a missing key, a bad npz or a mismatch is a :class:`UserError` naming both.
@@ -257,10 +259,10 @@ def join_npz(
                 arr = open_files[path][name]
             except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
                 raise UserError(f"{path}: cannot read array {name!r} for sample {key!r}: {e}") from None
-            hw = tuple(s["cur"].shape[-2:])
-            if arr.dtype != np.uint8 or arr.shape != hw:
+            shape = tuple(s["cur"].shape[-2:]) + tuple(trailing)
+            if arr.dtype != np.dtype(dtype) or arr.shape != shape:
                 raise UserError(f"{path}: array {name!r} is {arr.dtype} {arr.shape}, sample {key!r} "
-                                f"needs uint8 {hw}")
+                                f"needs {dtype} {shape}")
             s[field] = torch.from_numpy(arr)
             yield s
     finally:

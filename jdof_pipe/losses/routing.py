@@ -54,11 +54,13 @@ class Objectives:
 
 def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: Tensor,
                      regions: RegionBatch, config: JointLossConfig = JointLossConfig(),
-                     flow_valid: Tensor | None = None) -> Objectives:
+                     flow_valid: Tensor | None = None, flow_target: Tensor | None = None) -> Objectives:
     """The two objectives from one forward pass.
 
     frames ``(B, 3, H, W)``, K ``(B, 3, 3)`` at full resolution, regions over those B samples;
-    flow_valid ``(B, 1, H, W)`` optionally restricts L_flow further.
+    flow_valid ``(B, 1, H, W)`` optionally restricts L_flow further. flow_target ``(B, 2, H, W)``:
+    the flow DepthNet/PoseNet's L_flow compares the synthesised flow with (default: the FlowNet's
+    finest output, detached, as the paper; e.g. a cached DIS flow to break the cold start).
     """
     b, _, h, w = frames_t.shape
     idx = regions.sample_index
@@ -66,7 +68,7 @@ def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: 
     T_fwd, T_bwd = pose_vec_to_mat(out.pose_fwd), pose_vec_to_mat(out.pose_bwd)
     covered = composite(torch.ones_like(regions.masks_t), regions.masks_t, idx, b) > 0
     valid = covered if flow_valid is None else covered & flow_valid.bool()
-    target = out.flows[0].detach()
+    target = out.flows[0].detach() if flow_target is None else flow_target.detach()
     if tuple(target.shape[-2:]) != (h, w):
         raise ValueError(f"finest flow is {tuple(target.shape[-2:])}, frames are {(h, w)}")
 

@@ -1,7 +1,8 @@
 """From streamed samples to a training batch on the device.
 
 The reader yields ``prev``/``cur``/``next`` uint8 ``(3, H, W)``, ``K`` ``(3, 3)``, ``key``, ``pos``
-and, once joined with a segment entry, ``labels`` uint8 ``(H, W)``. :func:`collate` stacks only
+and, once joined with a segment entry, ``labels`` uint8 ``(H, W)`` (with a flow entry also ``flow``
+float16 ``(H, W, 2)``). :func:`collate` stacks only
 those (the ``meta`` dicts stay behind); :func:`to_device` converts frames to float on the device,
 where the division by 255 is cheapest.
 """
@@ -20,7 +21,8 @@ FRAMES = ("prev", "cur", "next")
 @dataclass
 class Batch:
     """prev / cur / next ``(B, 3, H, W)`` float in [0, 1]; K ``(B, 3, 3)``; labels ``(B, H, W)``
-    long (0 = primary region, 1..k dynamic) or None; keys: B sample keys."""
+    long (0 = primary region, 1..k dynamic) or None; keys: B sample keys; flow ``(B, 2, H, W)``
+    float32 pixels, t -> t+1 (a cached flow entry, joined for ``flow_target: cached``) or None."""
 
     prev: Tensor
     cur: Tensor
@@ -28,6 +30,7 @@ class Batch:
     K: Tensor
     labels: Tensor | None
     keys: list[str]
+    flow: Tensor | None = None
 
     @property
     def size(self) -> int:
@@ -41,6 +44,8 @@ def collate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:
     out["K"] = torch.stack([torch.as_tensor(s["K"], dtype=torch.float32) for s in samples])
     if "labels" in samples[0]:
         out["labels"] = torch.stack([s["labels"] for s in samples])
+    if "flow" in samples[0]:
+        out["flow"] = torch.stack([s["flow"] for s in samples])  # (B, H, W, 2) float16
     out["pos"] = torch.tensor([int(s["pos"]) for s in samples], dtype=torch.long)
     out["key"] = [s["key"] for s in samples]
     return out
@@ -54,7 +59,10 @@ def to_device(raw: dict[str, Any], device: torch.device, channels_last: bool = F
         return (t.to(device, non_blocking=True).float() / 255.0).contiguous(memory_format=fmt)
 
     labels = raw.get("labels")
+    flow = raw.get("flow")
+    if flow is not None:
+        flow = flow.to(device, non_blocking=True).permute(0, 3, 1, 2).float().contiguous(memory_format=fmt)
     return Batch(prev=frame(raw["prev"]), cur=frame(raw["cur"]), next=frame(raw["next"]),
                  K=raw["K"].to(device, non_blocking=True),
                  labels=None if labels is None else labels.to(device, non_blocking=True).long(),
-                 keys=list(raw["key"]))
+                 keys=list(raw["key"]), flow=flow)

@@ -11,6 +11,7 @@ from jdof_pipe.models import ModelConfig
 
 METHODS = ("paper", "monodepth2")
 DEVICES = ("auto", "cpu", "cuda")
+FLOW_TARGETS = ("flownet", "cached")
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,7 @@ class TrainConfig:
     seed_offset: int
     flow_weight_warmup_epochs: int = 0
     smoothness_weight: float = 0.0
+    flow_target: str = "flownet"
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], where: str = "stages.train.params") -> TrainConfig:
@@ -46,6 +48,9 @@ class TrainConfig:
             raise UserError(f"{where}.method: expected one of {METHODS}, got {params['method']!r}")
         if params["device"] not in DEVICES:
             raise UserError(f"{where}.device: expected one of {DEVICES}, got {params['device']!r}")
+        flow_target = params.get("flow_target", "flownet")
+        if flow_target not in FLOW_TARGETS:
+            raise UserError(f"{where}.flow_target: expected one of {FLOW_TARGETS}, got {flow_target!r}")
         models = ModelConfig.from_dict(params["models"], where=f"{where}.models")
         return cls(
             method=params["method"], bilateral=bool(params["bilateral"]), models=models,
@@ -60,7 +65,14 @@ class TrainConfig:
             seed_offset=int(params["seed_offset"]),
             flow_weight_warmup_epochs=int(params.get("flow_weight_warmup_epochs", 0)),
             smoothness_weight=float(params.get("smoothness_weight", 0.0)),
+            flow_target=flow_target,
         )
+
+    @property
+    def uses_cached_flow(self) -> bool:
+        """L_flow's target for DepthNet/PoseNet is the cached flow entry behind the current masks
+        (``flow_target: cached``) instead of the FlowNet's own output (the paper)."""
+        return self.uses_masks and self.flow_target == "cached"
 
     @property
     def uses_masks(self) -> bool:

@@ -28,7 +28,7 @@ from jdof_pipe.train.metrics_log import MetricsLog
 from jdof_pipe.train.optim import build_optimizers, step_schedulers
 from jdof_pipe.train.outputs import write_outputs
 from jdof_pipe.train.reader import make_loader, make_stream, steps_in_epoch
-from jdof_pipe.train.refresh import open_segment, refresh_masks
+from jdof_pipe.train.refresh import flow_of, open_segment, refresh_masks
 from jdof_pipe.train.rng import capture_rng, restore_rng, seed_all
 from jdof_pipe.train.state import TrainState
 
@@ -86,6 +86,7 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
     segment = None
     if masks_in is not None:
         segment = masks_in if state.mask_key == masks_in.key else open_segment(ctx.manifest, state.mask_key or "")
+    cached_flow = flow_of(segment) if cfg.uses_cached_flow and segment is not None else None
     shards = ctx.inputs["shards"]
     current: dict[str, Any] = {}
 
@@ -118,12 +119,13 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
                 flow, segment = refresh_masks(ctx.manifest, shards, nets.flow, cfg.models, epoch, work, env,
                                               ctx.extra.get("registry"))
                 state.mask_key, state.refreshed_for = segment.key, epoch
+                cached_flow = flow if cfg.uses_cached_flow else None
                 for pair in (["flow", flow.key], ["segment", segment.key]):
                     if pair not in state.produces:
                         state.produces.append(pair)
                 stop_if_preempted()
             state.mask_history[str(epoch)] = state.mask_key or "-"
-            stream = make_stream(shards, seed, epoch, cfg.batch_size, env, segment, state.reader)
+            stream = make_stream(shards, seed, epoch, cfg.batch_size, env, segment, state.reader, cached_flow)
             current["stream"] = stream
             loader = make_loader(stream, cfg.batch_size, cfg.num_workers, env)
             run_epoch(trainer, loader, steps_in_epoch(stream, cfg.batch_size, cfg.max_steps_per_epoch),

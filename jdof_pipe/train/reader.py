@@ -25,12 +25,21 @@ def label_lookup(segment: Entry) -> dict[str, tuple[str, str]]:
     return npz_lookup([segment.file(f"labels/{p}.npz") for p in segment.parts()])
 
 
+def flow_lookup(flow: Entry) -> dict[str, tuple[str, str]]:
+    """``{sample key: (flow npz, array name)}`` over every part of a complete flow entry."""
+    return npz_lookup([flow.file(f"flow/{p}.npz") for p in flow.parts()])
+
+
 def make_stream(shards: Entry, seed: int, epoch: int, batch_size: int, env: DistEnv,
-                segment: Entry | None = None, reader_state: Mapping[str, Any] | None = None) -> TripletStream:
+                segment: Entry | None = None, reader_state: Mapping[str, Any] | None = None,
+                flow: Entry | None = None) -> TripletStream:
     """This rank's stream for ``epoch`` (``pad`` policy: every rank takes the same step count),
-    joined with ``segment``'s labels when given, resumed at ``reader_state`` when given."""
+    joined with ``segment``'s labels and ``flow``'s float16 ``(H, W, 2)`` flow when given, resumed
+    at ``reader_state`` when given."""
     rows = shard_list(shards)
     steps = [partial(join_npz, lookup=label_lookup(segment))] if segment is not None else []
+    if flow is not None:
+        steps.append(partial(join_npz, lookup=flow_lookup(flow), field="flow", dtype="float16", trailing=(2,)))
     stream = TripletStream([r["path"] for r in rows], [r["count"] for r in rows], seed=seed, epoch=epoch,
                            rank=env.rank, world_size=env.world_size, policy="pad", shuffle=True,
                            batch_size=batch_size, steps=steps)

@@ -50,6 +50,20 @@ def refresh_masks(manifest: Manifest, shards: Entry, flownet: nn.Module, config:
     return flow, segment
 
 
+def flow_of(segment: Entry) -> Entry:
+    """The complete flow entry ``segment``'s labels were computed from (its meta's ``flow`` input):
+    the cached flow behind the current masks, for ``flow_target: cached``."""
+    meta = segment.meta() or {}
+    key = (meta.get("inputs", {}).get("flow") or {}).get("key")
+    if not key:
+        raise UserError(f"{segment.meta_path}: the segment entry names no flow input")
+    entry = Entry(segment.root, "flow", key)
+    if not entry.is_complete():
+        raise UserError(f"{entry.path}: the flow entry behind masks {segment.key} is missing or incomplete "
+                        "(removed by `cache gc`?); rerun the flow stage or train with --force")
+    return entry
+
+
 def open_segment(manifest: Manifest, key: str) -> Entry:
     """The complete segment entry ``key`` (a resumed run's current masks)."""
     entry = Entry(manifest.cache_root, "segment", key)

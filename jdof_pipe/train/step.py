@@ -34,11 +34,12 @@ def as_float(out: JointOutputs) -> JointOutputs:
 
 
 def paper_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig, bilateral: bool = True,
-                     autocast: ContextManager | None = None) -> tuple[Objectives, int]:
+                     autocast: ContextManager | None = None, cached_flow: bool = False) -> tuple[Objectives, int]:
     """The paper's objectives for one batch and N, the number of region copies.
 
     Needs ``batch.labels`` ``(B, H, W)``; labels also name the regions in frame t+1 (the
-    segmentation labels frame t only; ``build_region_batch`` reuses them)."""
+    segmentation labels frame t only; ``build_region_batch`` reuses them). ``cached_flow``: L_flow's
+    target for DepthNet/PoseNet is ``batch.flow`` (the cached flow entry) instead of the FlowNet's."""
     if batch.labels is None:
         raise UserError(f"method paper needs motion labels; batch {batch.keys[:3]} has none")
     regions = build_region_batch(batch.cur, batch.next, masks_from_labels(batch.labels))
@@ -47,7 +48,11 @@ def paper_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig, b
     out = as_float(out)
     if not bilateral:
         regions = dataclasses.replace(regions, masks_t1=torch.zeros_like(regions.masks_t1))
-    return joint_objectives(out, batch.cur, batch.next, batch.K, regions, loss_cfg), int(regions.images_t.shape[0])
+    if cached_flow and batch.flow is None:
+        raise UserError(f"flow_target cached needs the cached flow; batch {batch.keys[:3]} has none")
+    target = batch.flow if cached_flow else None
+    return (joint_objectives(out, batch.cur, batch.next, batch.K, regions, loss_cfg, flow_target=target),
+            int(regions.images_t.shape[0]))
 
 
 def objectives(nets: TrainNets, batch: Batch, cfg: TrainConfig, autocast: ContextManager | None = None,
@@ -57,8 +62,8 @@ def objectives(nets: TrainNets, batch: Batch, cfg: TrainConfig, autocast: Contex
     if cfg.method == "monodepth2":
         from jdof_pipe.train.baseline import md2_objectives
 
-        return md2_objectives(nets, batch, cfg.loss_config(epoch), autocast), batch.size
-    return paper_objectives(nets, batch, cfg.loss_config(epoch), cfg.bilateral, autocast)
+        return md2_objectives(nets, batch, cfg.loss_config(epoch), autocast, cfg.bilateral), batch.size
+    return paper_objectives(nets, batch, cfg.loss_config(epoch), cfg.bilateral, autocast, cfg.uses_cached_flow)
 
 
 def train_step(nets: TrainNets, optims: dict[str, torch.optim.Optimizer], batch: Batch, cfg: TrainConfig,
