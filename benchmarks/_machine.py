@@ -3,18 +3,10 @@
 from __future__ import annotations
 
 import os
-import platform
-from pathlib import Path
 
+from jdof_pipe.ablation.machine import cpu_model
 
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+__all__ = ["cores", "cpu_model"]
 
 
 def cores() -> str:

@@ -88,7 +88,7 @@ def test_cli_validate_misspelt_key_exit_2_no_traceback(tmp_path: Path) -> None:
     res = _cli("validate", str(p))
     assert res.returncode == 2
     assert res.stderr.strip() == f"error: {p}:2: seeed: unknown key (expected one of: name, cache_root, seed, " \
-        "deterministic, workers, datasets, splits, stages)"
+        "deterministic, workers, datasets, splits, stages, ablation)"
     assert "Traceback" not in res.stderr + res.stdout
 
 

@@ -113,6 +113,7 @@ def stages_cmd(markdown: bool) -> None:
 
 
 def _register_subcommands() -> None:
+    from jdof_pipe.cli.ablation_cmd import ablation
     from jdof_pipe.cli.cache_cmd import cache
     from jdof_pipe.cli.predict_cmd import predict
     from jdof_pipe.cli.results_cmd import results
@@ -123,6 +124,7 @@ def _register_subcommands() -> None:
     cli.add_command(submit)
     cli.add_command(status)
     cli.add_command(results)
+    cli.add_command(ablation)
 
 
 _register_subcommands()

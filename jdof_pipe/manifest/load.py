@@ -26,6 +26,7 @@ TOP_LEVEL: dict[str, tuple[tuple[type, ...], str]] = {
     "datasets": ((dict,), "a mapping name -> {format, root}"),
     "splits": ((dict,), "a mapping name -> split file path"),
     "stages": ((dict,), "a mapping stage -> {params, resources}"),
+    "ablation": ((dict,), "a mapping (the study that `jdof-pipe ablation` runs; checked there)"),
 }
 DEFAULT_CACHE_ROOT = ".jdof-cache"
 _VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
@@ -158,6 +159,10 @@ def load_manifest(path: str | Path, registry: Any, cache_root: str | Path | None
         for n, p in ck.mapping(data.get("splits"), ("splits",)).items()
     }
     stage_params, stage_res = _stages(ck, ck.mapping(data.get("stages"), ("stages",)), registry)
+    if "ablation" in data:  # the study's section: checked here too, so that `validate` catches its errors
+        from jdof_pipe.ablation.spec import parse_ablation
+
+        parse_ablation(data["ablation"], ck, registry)
 
     if cache_root is None:
         cache_root = os.environ.get("JDOF_CACHE") or None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, Mapping
 
 from jdof_pipe.cache.entry import Entry
 from jdof_pipe.report.eval_sections import depth_section, flow_section
@@ -15,7 +16,8 @@ class ReportInputs:
     """The entries a report reads; any may be None (its section is left out).
 
     ``min_area``: the segmentation's minimum region area (px at 352x1216) for the motion regions
-    drawn from predicted flows (None: the segmentation's default)."""
+    drawn from predicted flows (None: the segmentation's default). ``ablation``: a study's results
+    (``ablation.json`` of ``jdof-pipe ablation``), rendered as the first section."""
 
     depth: Entry | None = None
     flow: Entry | None = None
@@ -23,11 +25,16 @@ class ReportInputs:
     segment: Entry | None = None
     shards: Entry | None = None
     min_area: float | None = None
+    ablation: Mapping[str, Any] | None = None
 
 
 def build_report(inputs: ReportInputs, title: str, samples: int = 4) -> str:
     """The self-contained HTML page (tables, curves, sample pictures as embedded PNGs)."""
     sections = []
+    if inputs.ablation is not None:
+        from jdof_pipe.report.ablation_section import ablation_section
+
+        sections.append(ablation_section(inputs.ablation))
     if inputs.depth is not None:
         sections.append(depth_section(inputs.depth, samples))
     if inputs.flow is not None:

@@ -7,6 +7,11 @@ minimum reprojection error over the warped t-1 and t+1 with auto-masking, plus
 ``SMOOTHNESS / 2**s`` edge-aware smoothness, averaged over scales (``md2_scale_loss``). No flow term
 reaches DepthNet/PoseNet. The FlowNet still learns ``L_flow`` against the (detached) rigid flow
 synthesised from the finest depth and the t -> t+1 pose, so the run exports a usable FlowNet.
+
+``bilateral=False`` is the ablation's "M (w/o BiE)": one source frame only, t+1 (the same
+direction the paper method keeps without BiE, ``L_pe(I_t, I_t+1->t)``): PoseNet runs on the B pairs
+(t, t+1), the reprojection minimum and the auto-mask are over {warped t+1, unwarped t+1}; frame
+t-1 is not read at all.
 """
 
 from __future__ import annotations
@@ -27,30 +32,38 @@ from jdof_pipe.train.nets import TrainNets
 SMOOTHNESS = 1e-3  # monodepth2's disparity_smoothness weight
 
 
+def _pairs(batch: Batch, bilateral: bool) -> torch.Tensor:
+    """PoseNet input: ``(2B, 6, H, W)`` pairs (t-1, t) then (t, t+1); ``(B, 6, H, W)`` (t, t+1) alone
+    without BiE."""
+    fwd = torch.cat((batch.cur, batch.next), 1)
+    return torch.cat((torch.cat((batch.prev, batch.cur), 1), fwd), 0) if bilateral else fwd
+
+
 def md2_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig,
-                   autocast: ContextManager | None = None) -> Objectives:
+                   autocast: ContextManager | None = None, bilateral: bool = True) -> Objectives:
     """Objectives of one batch: ``depth_pose`` (min reprojection + smoothness), ``flow`` (L_flow of
     the FlowNet against the synthesised rigid flow); terms ``ph`` (the reprojection part),
-    ``smooth``, ``flow_dp`` (EPE synthesised vs FlowNet, logged only) and ``flow_net``."""
+    ``smooth``, ``flow_dp`` (EPE synthesised vs FlowNet, logged only) and ``flow_net``.
+    ``bilateral``: sources t-1 and t+1 (monodepth2); False: t+1 only (see the module docstring)."""
     b, _, h, w = batch.cur.shape
-    pairs = torch.cat((torch.cat((batch.prev, batch.cur), 1), torch.cat((batch.cur, batch.next), 1)), 0)
     with autocast or contextlib.nullcontext():
         disps = nets.depth(batch.cur)
-        poses = nets.pose(pairs)
+        poses = nets.pose(_pairs(batch, bilateral))
         flows = nets.flow(torch.cat((batch.cur, batch.next), 1))
     disps, poses, flows = [d.float() for d in disps], poses.float(), [f.float() for f in flows]
-    T_cur_prev = invert_pose(pose_vec_to_mat(poses[:b]))
-    T_cur_next = pose_vec_to_mat(poses[b:])
-    sources = [batch.prev, batch.next]
+    T_cur_next = pose_vec_to_mat(poses[b:] if bilateral else poses)
+    # (source frame, T from t to it): monodepth2 inverts the (t-1, t) pose to get t -> t-1
+    sources = [(batch.next, T_cur_next)]
+    if bilateral:
+        sources.insert(0, (batch.prev, invert_pose(pose_vec_to_mat(poses[:b]))))
     losses, smooth = [], []
     depth0 = None
     for s, disp in enumerate(disps):
         _, depth = disp_to_depth(F.interpolate(disp, size=(h, w), mode="bilinear", align_corners=False),
                                  loss_cfg.min_depth, loss_cfg.max_depth)
-        warped = [warp_by_depth_pose(batch.prev, depth, T_cur_prev, batch.K)[0],
-                  warp_by_depth_pose(batch.next, depth, T_cur_next, batch.K)[0]]
+        warped = [warp_by_depth_pose(src, depth, T, batch.K)[0] for src, T in sources]
         image = F.interpolate(batch.cur, size=disp.shape[-2:], mode="area")
-        losses.append(md2_scale_loss(batch.cur, warped, sources, disp, image, s, SMOOTHNESS))
+        losses.append(md2_scale_loss(batch.cur, warped, [src for src, _ in sources], disp, image, s, SMOOTHNESS))
         with torch.no_grad():
             smooth.append(SMOOTHNESS / 2 ** s * disparity_smoothness(disp, image))
         if s == 0:
