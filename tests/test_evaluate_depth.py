@@ -190,3 +190,13 @@ def test_real_depth_selection_frame(world: Path, real_data: Path) -> None:
     assert row["n_valid"] == int((gt > 0).sum()) and not row["has_mask"] and row["static_abs_rel"] is None
     s = load_npz(nodes["evaluate-depth"].entry.file(f"samples/{row['key']}.npz"))
     assert s["pred"].shape == gt.shape == (352, 1216)  # the 128x48 prediction brought to the GT size
+
+
+def test_beats_treats_abs_rel_as_an_error_and_the_accuracies_as_scores() -> None:
+    from jdof_pipe.evaluation.summary import beats
+
+    worse = {"abs_rel": 0.40, "sq_rel": 4.0, "rmse": 10.0, "rmse_log": 0.5, "a1": 0.30, "a2": 0.50, "a3": 0.70}
+    higher_errors = {**worse, "abs_rel": 0.45, "rmse": 9.0, "a1": 0.35, "a2": 0.45}
+    won = beats({"trained": {"all": higher_errors}, "untrained": {"all": worse}}, "trained", "untrained")
+    assert won == {"abs_rel": False, "sq_rel": False, "rmse": True, "rmse_log": False,
+                   "a1": True, "a2": False, "a3": False}

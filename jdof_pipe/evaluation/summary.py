@@ -8,6 +8,7 @@ from typing import Any, Mapping, Sequence
 from jdof_pipe.metrics import DEPTH_KEYS, mean_errors, pool_flow_errors
 
 Row = Mapping[str, Any]
+HIGHER_IS_BETTER = ("a1", "a2", "a3")   # the delta < 1.25**k accuracies; every other depth metric is an error
 
 
 def _means(rows: Sequence[Row], prefix: str) -> tuple[dict[str, float] | None, int]:
@@ -40,7 +41,7 @@ def depth_summary(rows: Sequence[Row]) -> dict[str, dict[str, Any]]:
 def beats(summary: Mapping[str, Mapping[str, Any]], better: str, worse: str) -> dict[str, bool]:
     """Per depth metric: is model ``better``'s mean better than ``worse``'s (lower errors, higher a_k)?"""
     a, b = summary[better]["all"], summary[worse]["all"]
-    return {k: (a[k] > b[k]) if k.startswith("a") else (a[k] < b[k]) for k in DEPTH_KEYS}
+    return {k: (a[k] > b[k]) if k in HIGHER_IS_BETTER else (a[k] < b[k]) for k in DEPTH_KEYS}
 
 
 FLOW_COUNTS = ("n_valid", "n_outliers", "epe_sum", "epe", "fl_all")
