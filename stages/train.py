@@ -48,10 +48,11 @@ PARAMS = {
     "smoothness_weight": Param(0.0, float, "edge-aware disparity smoothness weight, w / 2**s per scale "
                                "(0 = the paper: none)", minimum=0),
     "flow_target": Param("flownet", str, "target of L_flow for DepthNet/PoseNet: flownet (the paper: the "
-                         "FlowNet's output) or cached (the flow entry behind the current masks: the flow "
-                         "stage's, e.g. DIS, until the first refresh, then the refreshed FlowNet's; breaks "
-                         "the cold start where an untrained FlowNet pulls depth and pose to zero motion)",
-                         choices=("flownet", "cached")),
+                         "FlowNet's output), cached (the flow entry behind the current masks: the flow "
+                         "stage's, e.g. DIS, until the first refresh, then the refreshed FlowNet's) or "
+                         "initial (the flow stage's entry for the whole run; masks still refresh). cached "
+                         "and initial break the cold start where an untrained FlowNet pulls depth and pose "
+                         "to zero motion", choices=("flownet", "cached", "initial")),
     "refresh_every": Param(10, int, "refresh the masks from the current FlowNet every N epochs (0 = never)",
                            minimum=0),
     "checkpoint_every": Param(200, int, "work checkpoint every N steps (0 = only at epoch ends)", minimum=0,

@@ -142,9 +142,11 @@ def test_outputs_and_mask_refresh(site: Path) -> None:
     assert entry.meta()["summary"]["produces"] == summary["produces"]
 
 
-def test_cached_flow_target_is_the_flow_behind_each_epochs_masks(site: Path, monkeypatch) -> None:
+@pytest.mark.parametrize("mode", ["cached", "initial"])
+def test_cached_flow_target_follows_the_masks_or_stays_initial(site: Path, monkeypatch, mode: str) -> None:
     """``flow_target: cached``: epoch 0's L_flow target is the flow stage's (DIS) entry, epoch 1's the
-    refreshed FlowNet's entry, sample for sample (the arrays the step received)."""
+    refreshed FlowNet's entry; ``initial``: the flow stage's entry in both epochs (the masks still
+    refresh) -- sample for sample, the arrays the step received."""
     import jdof_pipe.train.step as step_mod
 
     seen: list[tuple[list[str], torch.Tensor]] = []
@@ -164,21 +166,22 @@ def test_cached_flow_target_is_the_flow_behind_each_epochs_masks(site: Path, mon
 
     monkeypatch.setattr(step_mod, "joint_objectives", spy)
     monkeypatch.setattr(step_mod, "paper_objectives", paper)
-    m = load_manifest(manifest(site, False, flow_target="cached"), REG)
+    m = load_manifest(manifest(site, False, flow_target=mode), REG)
     run(m, REG, ["train"], workers=1, echo=quiet)
     nodes = resolve(m, REG, ["train"])
     summary = json.loads(nodes["train"].entry.file("summary.json").read_text())
     (_, refreshed_flow), _ = summary["produces"]
     assert len(seen) == 4  # 2 epochs x 2 steps
     for i, (keys, target) in enumerate(seen):
-        flow_entry = nodes["flow"].entry if i < 2 else Entry(m.cache_root, "flow", refreshed_flow)
+        refreshed = i >= 2 and mode == "cached"
+        flow_entry = Entry(m.cache_root, "flow", refreshed_flow) if refreshed else nodes["flow"].entry
         arrays = {}
         for part in flow_entry.parts():
             with np.load(flow_entry.file(f"flow/{part}.npz"), allow_pickle=False) as z:
                 arrays.update({k: z[k] for k in z.files})
         for key, t in zip(keys, target):
             assert np.array_equal(t.permute(1, 2, 0).numpy(), arrays[key].astype(np.float32)), (i, key)
-    assert not torch.equal(seen[0][1], seen[2][1]) or seen[0][0] != seen[2][0]
+    assert summary["mask_entries"]["1"] != summary["mask_entries"]["0"]  # the masks refreshed either way
 
 
 def test_monodepth2_baseline_needs_no_masks(site: Path) -> None:

@@ -11,7 +11,7 @@ from jdof_pipe.models import ModelConfig
 
 METHODS = ("paper", "monodepth2")
 DEVICES = ("auto", "cpu", "cuda")
-FLOW_TARGETS = ("flownet", "cached")
+FLOW_TARGETS = ("flownet", "cached", "initial")
 
 
 @dataclass(frozen=True)
@@ -70,9 +70,10 @@ class TrainConfig:
 
     @property
     def uses_cached_flow(self) -> bool:
-        """L_flow's target for DepthNet/PoseNet is the cached flow entry behind the current masks
-        (``flow_target: cached``) instead of the FlowNet's own output (the paper)."""
-        return self.uses_masks and self.flow_target == "cached"
+        """L_flow's target for DepthNet/PoseNet is a cached flow entry instead of the FlowNet's own
+        output (the paper): the one behind the current masks (``cached``) or the flow stage's
+        entry behind the first masks for the whole run (``initial``)."""
+        return self.uses_masks and self.flow_target in ("cached", "initial")
 
     @property
     def uses_masks(self) -> bool:

@@ -86,7 +86,8 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
     segment = None
     if masks_in is not None:
         segment = masks_in if state.mask_key == masks_in.key else open_segment(ctx.manifest, state.mask_key or "")
-    cached_flow = flow_of(segment) if cfg.uses_cached_flow and segment is not None else None
+    behind = masks_in if cfg.flow_target == "initial" else segment     # a resumed run's target too
+    cached_flow = flow_of(behind) if cfg.uses_cached_flow and behind is not None else None
     shards = ctx.inputs["shards"]
     current: dict[str, Any] = {}
 
@@ -119,7 +120,8 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
                 flow, segment = refresh_masks(ctx.manifest, shards, nets.flow, cfg.models, epoch, work, env,
                                               ctx.extra.get("registry"))
                 state.mask_key, state.refreshed_for = segment.key, epoch
-                cached_flow = flow if cfg.uses_cached_flow else None
+                if cfg.flow_target == "cached":
+                    cached_flow = flow
                 for pair in (["flow", flow.key], ["segment", segment.key]):
                     if pair not in state.produces:
                         state.produces.append(pair)
