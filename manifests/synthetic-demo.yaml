@@ -29,10 +29,13 @@ stages:
     params: {mode: paper, min_area: 3000}
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
   train:
-    # the paper's method at demo widths; 4 epochs with one mask refresh (after epoch 2). CPU-demo
-    # learning rates: the paper's lr_depth 1e-3 collapses the tiny net's depth to max_depth here.
-    params: {method: paper, models: demo, epochs: 4, batch_size: 4, lr_depth: 0.0001, lr_pose: 0.0001,
-             lr_flow: 0.001, refresh_every: 2, num_workers: 1, checkpoint_every: 0}
+    # the paper's method at demo widths; 4 epochs of at most 5 steps with one mask refresh (after
+    # epoch 2). The demo's DIS masks give ~6 masked copies per sample, ~16 s per step of batch 4 on 2
+    # cores, so the budget is 20 steps (~4 min): this shows the whole DAG working, it is far too short
+    # to learn depth (issue 6). CPU-demo learning rates: the paper's lr_depth 1e-3 collapses the tiny
+    # net's depth to max_depth here.
+    params: {method: paper, models: demo, epochs: 4, max_steps_per_epoch: 5, batch_size: 4, lr_depth: 0.0001,
+             lr_pose: 0.0001, lr_flow: 0.001, refresh_every: 2, num_workers: 1, checkpoint_every: 0}
     resources: {cpus: 2, gpus: 0, mem: 8G, time: "01:00:00"}
   export-gt:
     params: {protocol: benchmark, dataset: synthetic, split: demo/test_files.txt}   # dense exact GT
