@@ -189,11 +189,16 @@ def test_sigusr2_checkpoints_exits_75_and_the_rerun_matches_an_uninterrupted_run
     same_final_state(ref, entry, steps=12)
 
 
-def test_a_signal_during_the_mask_refresh_stops_right_after_it(site: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("flow_target", ["flownet", "initial"])
+def test_a_signal_during_the_mask_refresh_stops_right_after_it(site: Path, monkeypatch: pytest.MonkeyPatch,
+                                                              flow_target: str) -> None:
     """In-process: the signal arrives while the masks are refreshed before epoch 1; the run stops
-    before epoch 1's first step with the refresh recorded, and the resumed run does not redo it."""
+    before epoch 1's first step with the refresh recorded, and the resumed run does not redo it.
+    ``flow_target: initial``: the resumed run (whose current masks are the refreshed ones) still
+    trains against the flow stage's entry, or its weights would differ from the uninterrupted run's."""
     import jdof_pipe.train.loop as loop
 
+    write_manifest(site, {**TRAIN, "flow_target": flow_target})
     m = load_manifest(site / "m.yaml", REG, cache_root=site / "cache")
     run(m, REG, ["train"], workers=1, echo=lambda _: None)
     refresh, calls = loop.refresh_masks, []

@@ -19,7 +19,8 @@ def cli() -> None:
 
     Every command is driven by a manifest (YAML). Stages write content-addressed cache entries
     (<cache>/<stage>/<key>/); a rerun with nothing changed is a no-op. Exit codes: 0 success,
-    1 a stage failed, 2 bad usage or bad input.
+    1 a stage failed, 2 bad usage or bad input, 75 training preempted (SIGUSR2; checkpoint saved,
+    rerun to resume).
     """
 
 
