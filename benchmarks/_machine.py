@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from jdof_pipe.ablation.machine import cpu_model
+from jdof_pipe.machine import cpu_model
 
 __all__ = ["cores", "cpu_model"]
 

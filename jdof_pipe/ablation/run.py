@@ -10,7 +10,7 @@ from typing import Any, Callable
 from jdof_pipe.ablation.collect import EVAL_STAGES, baselines, protocol, run_record, shared_record
 from jdof_pipe.ablation.estimate import describe_plan, plan
 from jdof_pipe.ablation.expand import Run, expand, working_size
-from jdof_pipe.ablation.machine import machine_info
+from jdof_pipe.machine import machine_info
 from jdof_pipe.ablation.spec import AblationSpec
 from jdof_pipe.cache.entry import now_iso
 from jdof_pipe.manifest.model import Manifest

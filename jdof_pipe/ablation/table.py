@@ -12,13 +12,12 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 from jdof_pipe.ablation.paper import PAPER_ABLATION, row_label
-from jdof_pipe.metrics import DEPTH_KEYS
+from jdof_pipe.metrics import DEPTH_KEYS, HIGHER_IS_BETTER
 
 COLUMNS: tuple[tuple[str, str], ...] = (
     ("abs_rel", "AbsRel"), ("sq_rel", "SqRel"), ("rmse", "RMS"), ("rmse_log", "RMSlog"),
     ("a1", "d1"), ("a2", "d2"), ("a3", "d3"), ("abs_rel_static", "AbsRel static"),
     ("abs_rel_dynamic", "AbsRel dynamic"), ("epe", "EPE"), ("fl_all", "Fl-all %"))
-HIGHER_IS_BETTER = frozenset({"a1", "a2", "a3"})
 Key = tuple[str, bool, "int | None"]  # (kind, bilateral, min_area)
 
 

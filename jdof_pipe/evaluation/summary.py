@@ -5,10 +5,9 @@ from __future__ import annotations
 import statistics
 from typing import Any, Mapping, Sequence
 
-from jdof_pipe.metrics import DEPTH_KEYS, mean_errors, pool_flow_errors
+from jdof_pipe.metrics import DEPTH_KEYS, HIGHER_IS_BETTER, mean_errors, pool_flow_errors
 
 Row = Mapping[str, Any]
-HIGHER_IS_BETTER = ("a1", "a2", "a3")   # the delta < 1.25**k accuracies; every other depth metric is an error
 
 
 def _means(rows: Sequence[Row], prefix: str) -> tuple[dict[str, float] | None, int]:

@@ -22,6 +22,7 @@ from numpy.typing import ArrayLike
 from jdof_pipe.metrics.checks import MetricInputError, as_float64, where
 
 DEPTH_KEYS: tuple[str, ...] = ("abs_rel", "sq_rel", "rmse", "rmse_log", "a1", "a2", "a3")
+HIGHER_IS_BETTER = ("a1", "a2", "a3")  # the delta < 1.25**k accuracies; every other depth metric is an error
 
 
 def _positive(name: str, a: np.ndarray, sample: str | None) -> None:

@@ -5,7 +5,8 @@ from __future__ import annotations
 import html
 from typing import Any, Mapping
 
-from jdof_pipe.ablation.table import COLUMNS, HIGHER_IS_BETTER, abs_rel_by_key, spread_by_key, table_rows
+from jdof_pipe.ablation.table import COLUMNS, abs_rel_by_key, spread_by_key, table_rows
+from jdof_pipe.metrics import HIGHER_IS_BETTER
 from jdof_pipe.ablation.verdict import ordering_checks, overall
 from jdof_pipe.report.page import note, section
 from jdof_pipe.report.tables import html_table

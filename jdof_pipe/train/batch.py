@@ -22,7 +22,7 @@ FRAMES = ("prev", "cur", "next")
 class Batch:
     """prev / cur / next ``(B, 3, H, W)`` float in [0, 1]; K ``(B, 3, 3)``; labels ``(B, H, W)``
     long (0 = primary region, 1..k dynamic) or None; keys: B sample keys; flow ``(B, 2, H, W)``
-    float32 pixels, t -> t+1 (a cached flow entry, joined for ``flow_target: cached``) or None."""
+    float32 pixels, t -> t+1 (a cached flow entry, joined for ``flow_target: cached`` / ``initial``) or None."""
 
     prev: Tensor
     cur: Tensor

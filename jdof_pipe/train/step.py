@@ -42,14 +42,14 @@ def paper_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig, b
     target for DepthNet/PoseNet is ``batch.flow`` (the cached flow entry) instead of the FlowNet's."""
     if batch.labels is None:
         raise UserError(f"method paper needs motion labels; batch {batch.keys[:3]} has none")
+    if cached_flow and batch.flow is None:
+        raise UserError(f"flow_target cached/initial needs the cached flow; batch {batch.keys[:3]} has none")
     regions = build_region_batch(batch.cur, batch.next, masks_from_labels(batch.labels))
     with autocast or contextlib.nullcontext():
         out = joint_forward(nets, batch.cur, batch.next, regions.images_t, regions.images_t1)  # type: ignore[arg-type]
     out = as_float(out)
     if not bilateral:
         regions = dataclasses.replace(regions, masks_t1=torch.zeros_like(regions.masks_t1))
-    if cached_flow and batch.flow is None:
-        raise UserError(f"flow_target cached needs the cached flow; batch {batch.keys[:3]} has none")
     target = batch.flow if cached_flow else None
     return (joint_objectives(out, batch.cur, batch.next, batch.K, regions, loss_cfg, flow_target=target),
             int(regions.images_t.shape[0]))

@@ -1,4 +1,4 @@
-"""The machine a study ran on, for its record (CPU model from /proc/cpuinfo, cores, torch threads)."""
+"""The machine a run or benchmark was measured on (CPU model from /proc/cpuinfo, cores, torch threads)."""
 
 from __future__ import annotations
 
