@@ -154,3 +154,29 @@ def test_joint_forward_one_call_per_net_and_pair_order() -> None:
         assert torch.allclose(out.pose_fwd, nets.pose(torch.cat((rt, rt1), 1)), atol=1e-6)
         assert torch.allclose(out.pose_bwd, nets.pose(torch.cat((rt1, rt), 1)), atol=1e-6)
         assert torch.allclose(out.disp_t1[0], nets.depth(rt1)[0], atol=1e-6)
+
+
+@pytest.mark.parametrize("net", ["depth", "flow"])
+def test_unet_features_keep_their_scale_at_init(net: str) -> None:
+    """He init: the bottleneck of the demo U-Net carries the signal (with PyTorch's default init
+    its std fell to 0.045x the first layer's and the initial disparity was constant to 1 %)."""
+    torch.manual_seed(0)
+    nets = JointNets(ModelConfig.from_dict("demo"))
+    module = getattr(nets, net)
+    stds: dict[str, float] = {}
+    for name, m in module.unet.named_modules():
+        if name in ("down.0", f"down.{len(module.unet.widths) - 1}"):
+            m.register_forward_hook(lambda m, i, o, name=name: stds.__setitem__(name, float(o.detach().std())))
+    x = torch.rand(2, 3 if net == "depth" else 6, 64, 208)
+    out = module(x)
+    deepest = f"down.{len(module.unet.widths) - 1}"
+    assert stds[deepest] > 0.3 * stds["down.0"], stds
+    if net == "depth":
+        assert float(out[0].detach().std()) > 0.02  # the initial disparity varies across the image
+
+
+def test_posenet_encoder_keeps_its_scale_at_init() -> None:
+    torch.manual_seed(0)
+    pose = JointNets(ModelConfig.from_dict("demo")).pose
+    feats = pose.encoder((torch.rand(2, 6, 64, 208) - pose.mean) / pose.std)
+    assert float(feats.std()) > 0.1

@@ -12,12 +12,25 @@ def conv3x3(cin: int, cout: int) -> nn.Conv2d:
     return nn.Conv2d(cin, cout, kernel_size=3, padding=1, padding_mode="reflect")
 
 
+def he_init(conv: nn.Conv2d, mode: str = "fan_in") -> nn.Conv2d:
+    """He (Kaiming) normal weights, zero bias, for a conv followed by ELU / ReLU; returns ``conv``.
+
+    PyTorch's default conv init (variance 1 / (3 fan_in)) shrinks the signal by about 1.7x per
+    layer: in the demo DepthNet's 18-conv U-Net the bottleneck features had std 0.035 for an input
+    std of 0.76, the initial disparity was constant to 1 % and depth did not learn in 100 steps
+    even with ground-truth poses. With He init the features keep their scale and it learns."""
+    nn.init.kaiming_normal_(conv.weight, mode=mode, nonlinearity="relu")
+    if conv.bias is not None:
+        nn.init.zeros_(conv.bias)
+    return conv
+
+
 class ConvBlock(nn.Module):
-    """conv3x3 + ELU: ``(B, cin, H, W) -> (B, cout, H, W)``."""
+    """conv3x3 + ELU: ``(B, cin, H, W) -> (B, cout, H, W)``; He-initialised (:func:`he_init`)."""
 
     def __init__(self, cin: int, cout: int) -> None:
         super().__init__()
-        self.conv = conv3x3(cin, cout)
+        self.conv = he_init(conv3x3(cin, cout))
 
     def forward(self, x: Tensor) -> Tensor:
         return F.elu(self.conv(x))

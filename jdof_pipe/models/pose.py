@@ -10,6 +10,7 @@ import torch.nn as nn
 from torch import Tensor
 
 from jdof_pipe.errors import UserError
+from jdof_pipe.models.blocks import he_init
 from jdof_pipe.models.vgg import VGG16_WIDTHS, VGG16Features
 
 _IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -30,9 +31,9 @@ class PoseNet(nn.Module):
         self.encoder = VGG16Features(6, widths)
         c = self.encoder.out_channels
         self.head = nn.Sequential(
-            nn.Conv2d(c, head_width, 1), nn.ReLU(inplace=True),
-            nn.Conv2d(head_width, head_width, 3, padding=1), nn.ReLU(inplace=True),
-            nn.Conv2d(head_width, head_width, 3, padding=1), nn.ReLU(inplace=True),
+            he_init(nn.Conv2d(c, head_width, 1)), nn.ReLU(inplace=True),
+            he_init(nn.Conv2d(head_width, head_width, 3, padding=1)), nn.ReLU(inplace=True),
+            he_init(nn.Conv2d(head_width, head_width, 3, padding=1)), nn.ReLU(inplace=True),
             nn.Conv2d(head_width, 6, 1),
         )
         self.register_buffer("mean", torch.tensor(_IMAGENET_MEAN * 2).view(1, 6, 1, 1), persistent=False)

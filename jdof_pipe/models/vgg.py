@@ -12,12 +12,15 @@ from typing import Sequence
 import torch.nn as nn
 from torch import Tensor
 
+from jdof_pipe.models.blocks import he_init
+
 VGG16_WIDTHS: tuple[int, ...] = (64, 128, 256, 512, 512)
 VGG16_CONVS_PER_BLOCK: tuple[int, ...] = (2, 2, 3, 3, 3)
 
 
 class VGG16Features(nn.Module):
-    """``forward(x (B, in_ch, H, W))`` -> ``(B, widths[-1], H/32, W/32)`` (five 2x2 max-pools)."""
+    """``forward(x (B, in_ch, H, W))`` -> ``(B, widths[-1], H/32, W/32)`` (five 2x2 max-pools).
+    Convs start He-initialised (fan_out, as torchvision's VGG) when no ImageNet weights are loaded."""
 
     def __init__(self, in_channels: int = 3, widths: Sequence[int] = VGG16_WIDTHS) -> None:
         super().__init__()
@@ -27,7 +30,8 @@ class VGG16Features(nn.Module):
         cin = in_channels
         for width, convs in zip(widths, VGG16_CONVS_PER_BLOCK):
             for _ in range(convs):
-                layers += [nn.Conv2d(cin, width, kernel_size=3, padding=1), nn.ReLU(inplace=True)]
+                conv = he_init(nn.Conv2d(cin, width, kernel_size=3, padding=1), mode="fan_out")  # as torchvision
+                layers += [conv, nn.ReLU(inplace=True)]
                 cin = width
             layers.append(nn.MaxPool2d(kernel_size=2, stride=2))
         self.features = nn.Sequential(*layers)
