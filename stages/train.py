@@ -104,7 +104,7 @@ def _finalize(ctx: Context, writer: PartWriter) -> None:
 
 
 STAGE = Stage(
-    name="train", version="1", doc="joint DepthNet/PoseNet/FlowNet training with periodic mask refresh (DDP)",
+    name="train", version="2", doc="joint DepthNet/PoseNet/FlowNet training with periodic mask refresh (DDP)",
     params=PARAMS, outputs=["checkpoint.pt", "flownet.pt", "metrics.csv", "curves.png", "summary.json"],
     parts=lambda ctx: ["model"], run_part=_run_part, finalize=_finalize, inputs=_inputs, validate=_validate,
     key_extra=_key_extra,
