@@ -9,13 +9,15 @@ script separates the two on the demo world (issue 6):
   the scene near the untrained net's ~0.2 m depth);
 * ``joint`` rows (``--joint``): DepthNet and PoseNet train together (the same loss, the PoseNet's
   poses), and each row also prints how well the PoseNet's translation points along the true one
-  (mean cosine) and its rotation error.
+  (mean cosine) and its rotation error. ``--flow-weight W`` adds ``W * L_flow``: the EPE between the
+  flow synthesised from depth and pose and the ``flow`` stage's cached flow (DIS in the demo), as
+  ``flow_target: initial`` does in the trainer.
 
 Every ``--every`` steps it prints AbsRel / a1 (benchmark protocol, median scaling, on the world's
 test split at the working size) next to the machine. With PyTorch's default conv init the oracle
 stayed at AbsRel 0.68 after 100 steps (the U-Net's signal vanished; He init fixed it).
 
-    python benchmarks/depth_oracle.py [-m manifests/synthetic-demo.yaml] [--steps 40] [--joint]
+    python benchmarks/depth_oracle.py [-m manifests/synthetic-demo.yaml] [--steps 40] [--joint [--flow-weight 0.1]]
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -30,9 +33,9 @@ import torch
 import torch.nn.functional as F
 
 from _machine import cpu_model  # benchmarks/ is on sys.path when run as a script
-from jdof_pipe.data.stream import TripletStream
-from jdof_pipe.geometry import invert_pose, pose_vec_to_mat, warp_by_depth_pose
-from jdof_pipe.losses import md2_scale_loss
+from jdof_pipe.data.stream import TripletStream, join_npz
+from jdof_pipe.geometry import flow_from_depth_pose, invert_pose, pose_vec_to_mat, warp_by_depth_pose
+from jdof_pipe.losses import flow_epe_loss, md2_scale_loss
 from jdof_pipe.manifest import load_manifest
 from jdof_pipe.models import JointNets, ModelConfig, disp_to_depth
 from jdof_pipe.registry import Registry
@@ -40,6 +43,7 @@ from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
 from jdof_pipe.train.batch import collate, to_device
 from jdof_pipe.train.evaluate import evaluate_depth, load_eval_set
+from jdof_pipe.train.reader import flow_lookup
 
 
 def relative_poses(root: Path, key: str) -> tuple[np.ndarray, np.ndarray]:
@@ -61,17 +65,24 @@ def main() -> None:
     ap.add_argument("--tscale", type=float, default=0.05)
     ap.add_argument("--joint", action="store_true", help="train the PoseNet too (its poses, not GT)")
     ap.add_argument("--split", default="demo/test_files.txt", help="GT split of the synth entry")
+    ap.add_argument("--flow-weight", type=float, default=0.0, help="--joint: weight of L_flow against the flow "
+                    "stage's cached flow (0 = photometric loss only)")
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     reg = Registry.from_entry_points()
     man = load_manifest(args.manifest, reg, args.cache_root)
-    run(man, reg, ["synth", "shard"], echo=lambda _: None)
-    res = resolve(man, reg, ["synth", "shard"])
+    use_flow = args.joint and args.flow_weight > 0
+    needed = ["synth", "shard"] + (["flow"] if use_flow else [])
+    run(man, reg, needed, echo=lambda _: None)
+    res = resolve(man, reg, needed)
     root, shard = res["synth"].entry.path, res["shard"].entry.path
     rows = json.loads((shard / "shards.json").read_text())
+    steps = [partial(join_npz, lookup=flow_lookup(res["flow"].entry), field="flow", dtype="float16",
+                     trailing=(2,))] if use_flow else []
     samples = list(TripletStream([str(shard / r["path"]) for r in rows], [r["count"] for r in rows], seed=0,
-                                 epoch=0, rank=0, world_size=1, policy="uneven", shuffle=False, batch_size=1))
+                                 epoch=0, rank=0, world_size=1, policy="uneven", shuffle=False, batch_size=1,
+                                 steps=steps))
     for s in samples:
         fwd, bwd = (torch.tensor(m, dtype=torch.float32) for m in relative_poses(root, s["key"]))
         fwd[:3, 3] *= args.tscale
@@ -88,7 +99,8 @@ def main() -> None:
     probe = samples[::7]
     print(f"machine: {cpu_model()}, torch {torch.__version__}, {torch.get_num_threads()} threads; "
           f"{len(samples)} triplets {w}x{h}, batch {args.batch}, lr {args.lr}, "
-          f"{'joint (PoseNet poses)' if args.joint else f'oracle (GT poses, t x {args.tscale})'}")
+          f"{'joint (PoseNet poses)' if args.joint else f'oracle (GT poses, t x {args.tscale})'}"
+          + (f", L_flow weight {args.flow_weight} against flow entry {res['flow'].entry.key}" if use_flow else ""))
     print(f"{'step':>5} {'s':>6} {'loss':>7} {'AbsRel':>7} {'a1':>6}" + ("  t-cos  rot-err°" if args.joint else ""))
     t0, loss = time.perf_counter(), float("nan")
     for step in range(args.steps + 1):
@@ -120,7 +132,11 @@ def main() -> None:
             _, depth = disp_to_depth(up, cfg.min_depth, cfg.max_depth)
             warped = [warp_by_depth_pose(src, depth, T, b.K)[0] for src, T in ((b.prev, T_prev), (b.next, T_next))]
             image = F.interpolate(b.cur, size=disp.shape[-2:], mode="area")
-            terms.append(md2_scale_loss(b.cur, warped, [b.prev, b.next], disp, image, s, 1e-3))
+            term = md2_scale_loss(b.cur, warped, [b.prev, b.next], disp, image, s, 1e-3)
+            if use_flow:
+                assert b.flow is not None
+                term = term + args.flow_weight * flow_epe_loss(flow_from_depth_pose(depth, T_next, b.K), b.flow)
+            terms.append(term)
         total = torch.stack(terms).mean()
         opt.zero_grad()
         total.backward()
