@@ -29,13 +29,15 @@ stages:
     params: {mode: paper, min_area: 3000}
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
   train:
-    # the paper's method at demo widths; 4 epochs of at most 5 steps with one mask refresh (after
-    # epoch 2). The demo's DIS masks give ~6 masked copies per sample, ~16 s per step of batch 4 on 2
-    # cores, so the budget is 20 steps (~4 min): this shows the whole DAG working, it is far too short
-    # to learn depth (issue 6). CPU-demo learning rates: the paper's lr_depth 1e-3 collapses the tiny
-    # net's depth to max_depth here.
-    params: {method: paper, models: demo, epochs: 4, max_steps_per_epoch: 5, batch_size: 4, lr_depth: 0.0001,
-             lr_pose: 0.0001, lr_flow: 0.001, refresh_every: 2, num_workers: 1, checkpoint_every: 0}
+    # the paper's method at demo widths; 4 epochs of at most 10 steps with one mask refresh (after
+    # epoch 2). Two CPU-demo settings (issue 6, benchmarks/depth_oracle.py): max_regions 1 keeps the
+    # largest dynamic region per sample (the tuned DIS masks have ~5.6 regions per sample, mostly
+    # small; with all of them depth did not learn in 30 steps, with one it does, ~3.6 s per step of 4
+    # on 2 cores), and flow_target initial (L_flow against the cached DIS flow: the untrained FlowNet
+    # outputs ~no motion; with DIS the PoseNet's translation points forward within 10 steps).
+    params: {method: paper, models: demo, epochs: 4, max_steps_per_epoch: 10, batch_size: 4, lr_depth: 0.001,
+             lr_pose: 0.001, lr_flow: 0.001, refresh_every: 2, num_workers: 1, checkpoint_every: 0,
+             max_regions: 1, flow_target: initial}
     resources: {cpus: 2, gpus: 0, mem: 8G, time: "01:00:00"}
   export-gt:
     params: {protocol: benchmark, dataset: synthetic, split: demo/test_files.txt}   # dense exact GT

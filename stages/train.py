@@ -53,6 +53,9 @@ PARAMS = {
                          "initial (the flow stage's entry for the whole run; masks still refresh). cached "
                          "and initial break the cold start where an untrained FlowNet pulls depth and pose "
                          "to zero motion", choices=("flownet", "cached", "initial")),
+    "max_regions": Param(None, (int, type(None)), "paper method: at most this many dynamic regions per "
+                         "sample, the largest (smaller ones join the primary region 0); each region costs one "
+                         "more masked pass (null = all, the paper)", minimum=0),
     "refresh_every": Param(10, int, "refresh the masks from the current FlowNet every N epochs (0 = never)",
                            minimum=0),
     "checkpoint_every": Param(200, int, "work checkpoint every N steps (0 = only at epoch ends)", minimum=0,

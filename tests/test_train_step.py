@@ -222,3 +222,20 @@ def test_flow_weight_warmup_ramps_lambda() -> None:
     assert [paper.flow_weight_at(e) for e in (0.0, 1.0, 3.0)] == [0.1, 0.1, 0.1]
     ramp = TrainConfig.from_params({**STAGE.defaults(), "flow_weight_warmup_epochs": 2})
     assert [ramp.flow_weight_at(e) for e in (0.0, 1.0, 3.0)] == pytest.approx([0.0, 0.05, 0.1])
+
+
+def test_max_regions_merges_the_smaller_regions_into_the_primary_one() -> None:
+    cfg = config(max_regions=1)
+    nets = nets_for(cfg)
+    batch = make_batch()
+    calls: list[int] = []
+    nets.depth.register_forward_hook(lambda m, inp, out: calls.append(inp[0].shape[0]))
+    obj, n = paper_objectives(plain(nets), batch, cfg.loss_config(), max_regions=cfg.max_regions)
+    assert n == 3 and calls == [6]  # sample 0: primary + region 1 (region 2 merged); sample 1: primary
+    capped = batch.labels.clone()
+    capped[capped == 2] = 0
+    torch.manual_seed(1)
+    ref, _ = paper_objectives(plain(nets), Batch(batch.prev, batch.cur, batch.next, batch.K, capped, batch.keys),
+                              cfg.loss_config())
+    assert torch.allclose(obj.depth_pose, ref.depth_pose) and torch.allclose(obj.flow, ref.flow)
+    assert config().max_regions is None

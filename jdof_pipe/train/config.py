@@ -40,6 +40,7 @@ class TrainConfig:
     flow_weight_warmup_epochs: int = 0
     smoothness_weight: float = 0.0
     flow_target: str = "flownet"
+    max_regions: int | None = None
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], where: str = "stages.train.params") -> TrainConfig:
@@ -66,6 +67,7 @@ class TrainConfig:
             flow_weight_warmup_epochs=int(params.get("flow_weight_warmup_epochs", 0)),
             smoothness_weight=float(params.get("smoothness_weight", 0.0)),
             flow_target=flow_target,
+            max_regions=None if params.get("max_regions") is None else int(params["max_regions"]),
         )
 
     @property

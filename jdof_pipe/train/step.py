@@ -16,6 +16,7 @@ import dataclasses
 from typing import ContextManager
 
 import torch
+from torch import Tensor
 
 from jdof_pipe.errors import UserError
 from jdof_pipe.losses import JointLossConfig, Objectives, build_region_batch, joint_objectives, masks_from_labels
@@ -33,18 +34,26 @@ def as_float(out: JointOutputs) -> JointOutputs:
                         flows=[f.float() for f in out.flows])
 
 
+def cap_regions(labels: Tensor, max_regions: int | None) -> Tensor:
+    """Labels ``(B, H, W)`` with dynamic regions beyond the ``max_regions`` largest merged into the
+    primary region 0 (the segment stage numbers them 1..k largest first); None keeps all."""
+    return labels if max_regions is None else labels.masked_fill(labels > max_regions, 0)
+
+
 def paper_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig, bilateral: bool = True,
-                     autocast: ContextManager | None = None, cached_flow: bool = False) -> tuple[Objectives, int]:
+                     autocast: ContextManager | None = None, cached_flow: bool = False,
+                     max_regions: int | None = None) -> tuple[Objectives, int]:
     """The paper's objectives for one batch and N, the number of region copies.
 
     Needs ``batch.labels`` ``(B, H, W)``; labels also name the regions in frame t+1 (the
     segmentation labels frame t only; ``build_region_batch`` reuses them). ``cached_flow``: L_flow's
-    target for DepthNet/PoseNet is ``batch.flow`` (the cached flow entry) instead of the FlowNet's."""
+    target for DepthNet/PoseNet is ``batch.flow`` (the cached flow entry) instead of the FlowNet's.
+    ``max_regions``: at most this many dynamic regions per sample (:func:`cap_regions`)."""
     if batch.labels is None:
         raise UserError(f"method paper needs motion labels; batch {batch.keys[:3]} has none")
     if cached_flow and batch.flow is None:
         raise UserError(f"flow_target cached/initial needs the cached flow; batch {batch.keys[:3]} has none")
-    regions = build_region_batch(batch.cur, batch.next, masks_from_labels(batch.labels))
+    regions = build_region_batch(batch.cur, batch.next, masks_from_labels(cap_regions(batch.labels, max_regions)))
     with autocast or contextlib.nullcontext():
         out = joint_forward(nets, batch.cur, batch.next, regions.images_t, regions.images_t1)  # type: ignore[arg-type]
     out = as_float(out)
@@ -63,7 +72,8 @@ def objectives(nets: TrainNets, batch: Batch, cfg: TrainConfig, autocast: Contex
         from jdof_pipe.train.baseline import md2_objectives
 
         return md2_objectives(nets, batch, cfg.loss_config(epoch), autocast, cfg.bilateral), batch.size
-    return paper_objectives(nets, batch, cfg.loss_config(epoch), cfg.bilateral, autocast, cfg.uses_cached_flow)
+    return paper_objectives(nets, batch, cfg.loss_config(epoch), cfg.bilateral, autocast, cfg.uses_cached_flow,
+                            cfg.max_regions)
 
 
 def train_step(nets: TrainNets, optims: dict[str, torch.optim.Optimizer], batch: Batch, cfg: TrainConfig,
