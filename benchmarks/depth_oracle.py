@@ -25,7 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from functools import partial
+from functools import lru_cache, partial
 from pathlib import Path
 
 import numpy as np
@@ -46,10 +46,16 @@ from jdof_pipe.train.evaluate import evaluate_depth, load_eval_set
 from jdof_pipe.train.reader import flow_lookup
 
 
+@lru_cache(maxsize=None)
+def drive_poses(root: Path, drive: str) -> np.ndarray:
+    """``(F-1, 3, 4)`` camera t -> t+1 of one drive (``gt/poses.txt``), read once per drive."""
+    return np.loadtxt(root / drive.split("_drive_")[0] / drive / "gt/poses.txt").reshape(-1, 3, 4)
+
+
 def relative_poses(root: Path, key: str) -> tuple[np.ndarray, np.ndarray]:
     """(T t -> t+1, T t -> t-1) 4x4 of sample ``key`` (``<drive>_<frame:010d>_<side>``)."""
     drive, frame = key.rsplit("_", 2)[0], int(key.rsplit("_", 2)[1])
-    rows = np.loadtxt(root / drive.split("_drive_")[0] / drive / "gt/poses.txt").reshape(-1, 3, 4)
+    rows = drive_poses(root, drive)
     full = [np.vstack([m, [0.0, 0.0, 0.0, 1.0]]) for m in (rows[frame], rows[frame - 1])]
     return full[0], np.linalg.inv(full[1])
 

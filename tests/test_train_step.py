@@ -234,7 +234,6 @@ def test_max_regions_merges_the_smaller_regions_into_the_primary_one() -> None:
     assert n == 3 and calls == [6]  # sample 0: primary + region 1 (region 2 merged); sample 1: primary
     capped = batch.labels.clone()
     capped[capped == 2] = 0
-    torch.manual_seed(1)
     ref, _ = paper_objectives(plain(nets), Batch(batch.prev, batch.cur, batch.next, batch.K, capped, batch.keys),
                               cfg.loss_config())
     assert torch.allclose(obj.depth_pose, ref.depth_pose) and torch.allclose(obj.flow, ref.flow)
