@@ -18,7 +18,7 @@ import torch
 from jdof_pipe.atomic import write_bytes
 from jdof_pipe.errors import UserError
 
-FORMAT = 1
+FORMAT = 2  # 2: FlowNet heads predict flow / FlowNet.OUTPUT_SCALE (format-1 FlowNets would misread)
 
 
 def save_checkpoint(path: str | Path, kind: str, payload: dict[str, Any]) -> None:

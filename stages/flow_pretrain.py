@@ -164,7 +164,7 @@ def _summary(history: list[dict[str, Any]], info: dict[str, Any], device: str) -
 
 
 STAGE = Stage(
-    name="flow-pretrain", version="2", doc=__doc__.splitlines()[0].split(": ", 1)[1],
+    name="flow-pretrain", version="3", doc=__doc__.splitlines()[0].split(": ", 1)[1],
     params=PARAMS, outputs=["flownet.pt", "metrics.csv", "summary.json"], parts=lambda ctx: [PART],
     run_part=_run_part, inputs={"shards": "shard"}, validate=_validate, sharded=False, distributed=True,
     resources=Resources(cpus=4, gpus=1, mem="16G", time="04:00:00"),

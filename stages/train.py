@@ -56,6 +56,9 @@ PARAMS = {
     "max_regions": Param(None, (int, type(None)), "paper method: at most this many dynamic regions per "
                          "sample, the largest (smaller ones join the primary region 0); each region costs one "
                          "more masked pass (null = all, the paper)", minimum=0),
+    "probe_samples": Param(8, int, "loss probe: every loss term on the first N samples of epoch 0 with the "
+                           "first masks, by the initial and the final nets (summary.json 'probe'; 0 = off)",
+                           minimum=0),
     "refresh_every": Param(10, int, "refresh the masks from the current FlowNet every N epochs (0 = never)",
                            minimum=0),
     "checkpoint_every": Param(200, int, "work checkpoint every N steps (0 = only at epoch ends)", minimum=0,
@@ -107,7 +110,7 @@ def _finalize(ctx: Context, writer: PartWriter) -> None:
 
 
 STAGE = Stage(
-    name="train", version="2", doc="joint DepthNet/PoseNet/FlowNet training with periodic mask refresh (DDP)",
+    name="train", version="3", doc="joint DepthNet/PoseNet/FlowNet training with periodic mask refresh (DDP)",
     params=PARAMS, outputs=["checkpoint.pt", "flownet.pt", "metrics.csv", "curves.png", "summary.json"],
     parts=lambda ctx: ["model"], run_part=_run_part, finalize=_finalize, inputs=_inputs, validate=_validate,
     key_extra=_key_extra,

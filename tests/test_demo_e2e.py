@@ -29,6 +29,7 @@ def test_run_all_then_results(tmp_path: Path) -> None:
     out = subprocess.run(cli + ["results", "-m", str(m), "--cache-root", str(tmp_path / "c")],
                          capture_output=True, text=True, timeout=120).stdout
     assert "AbsRel" in out and "untrained" in out and "Fl-all" in out and "report: " in out
+    assert "Training losses" in out and "lower after training" in out
     report = Path(out.split("report: ")[1].strip())
     assert report.is_file() and report.stat().st_size > 10_000
     again = subprocess.run(cli + ["run", "all", "-m", str(m), "--cache-root", str(tmp_path / "c")],

@@ -19,13 +19,14 @@ CONFIG = ModelConfig(flow=UNetConfig(WIDTHS), num_scales=3)
 
 
 def _constant_net(biases: list[tuple[float, float]]) -> FlowNet:
-    """Every parameter zero except the heads' biases: scale s outputs ``biases[s]`` everywhere."""
+    """Every parameter zero except the heads' biases: scale s outputs ``biases[s]`` everywhere (the
+    heads predict flow / ``FlowNet.OUTPUT_SCALE``)."""
     net = FlowNet(WIDTHS, len(biases))
     with torch.no_grad():
         for p in net.parameters():
             p.zero_()
         for head, b in zip(net.heads, biases):
-            head.bias.copy_(torch.tensor(b))
+            head.bias.copy_(torch.tensor(b) / FlowNet.OUTPUT_SCALE)
     return net
 
 
@@ -40,8 +41,7 @@ def test_constant_flow_and_scale_to_full_resolution(tmp_path: Path) -> None:
     s = _frames(np.random.default_rng(0), 1, 50, 90)[0]
     fine = CheckpointFlow(path, "cpu")(s["cur"], s["next"])
     assert fine.shape == (50, 90, 2) and fine.dtype == np.float32
-    assert np.array_equal(fine[..., 0], np.full((50, 90), 1.5, np.float32))
-    assert np.array_equal(fine[..., 1], np.full((50, 90), -0.25, np.float32))
+    np.testing.assert_allclose(fine, np.broadcast_to([1.5, -0.25], (50, 90, 2)), rtol=0, atol=1e-6)
     # scale 1 runs at 45x25 (50x90 halved): vectors x 90/45 and 50/25
     half = CheckpointFlow(path, "cpu", scale=1)(s["cur"], s["next"])
     np.testing.assert_allclose(half, np.broadcast_to([2.5, -1.0], (50, 90, 2)), rtol=0, atol=1e-6)
@@ -58,7 +58,7 @@ def test_batches_equal_single_samples_and_keep_keys(tmp_path: Path) -> None:
     with torch.no_grad():
         for head in net.heads:
             head.weight.mul_(50.0)  # a non-trivial flow field
-            head.bias.uniform_(-1.0, 1.0)
+            head.bias.uniform_(-1.0, 1.0).div_(FlowNet.OUTPUT_SCALE)  # flows of about +-1 px
     path = tmp_path / "random.pt"
     save_flownet(path, net, CONFIG)
     flow = CheckpointFlow(path, "cpu")
@@ -71,7 +71,7 @@ def test_batches_equal_single_samples_and_keep_keys(tmp_path: Path) -> None:
     assert out["big"].shape == (48, 64, 2) and out["s0"].shape == (32, 48, 2)
     for s in stream:
         single = flow(s["cur"], s["next"])
-        np.testing.assert_allclose(out[s["key"]], single, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(out[s["key"]], single, rtol=1e-5, atol=1e-5)  # float32 batch vs single
     assert float(np.abs(out["s0"]).mean()) > 0.05
     assert not np.allclose(out["s0"], out["s1"])
     assert float(np.abs(out["s0"] - out["s0"].mean(axis=(0, 1))).max()) > 1e-3  # not a constant field

@@ -142,6 +142,56 @@ def test_outputs_and_mask_refresh(site: Path) -> None:
     assert entry.meta()["summary"]["produces"] == summary["produces"]
 
 
+def test_loss_probe_scores_the_initial_and_final_nets_and_leaves_training_alone(site: Path) -> None:
+    from jdof_pipe.models import JointNets
+    from jdof_pipe.train.config import TrainConfig
+    from jdof_pipe.train.ddp import DistEnv
+    from jdof_pipe.train.probe import probe_batches, probe_terms
+    from jdof_pipe.train.rng import seed_all
+
+    m_path = manifest(site, False, probe_samples=3)
+    m = load_manifest(m_path, REG)
+    run(m, REG, ["train"], workers=1, echo=quiet)
+    nodes = resolve(m, REG, ["train"])
+    entry, shards, first_masks = nodes["train"].entry, nodes["shard"].entry, nodes["segment"].entry
+    probe = json.loads(entry.file("summary.json").read_text())["probe"]
+    assert probe["samples"] == 3 and probe["mask_entry"] == first_masks.key
+    cfg = TrainConfig.from_params(nodes["train"].params)
+    solo, rank1 = DistEnv(0, 1, 0, torch.device("cpu")), DistEnv(1, 2, 1, torch.device("cpu"))
+    batches = probe_batches(shards, 3, cfg, solo, first_masks, None)
+    keys = [k for b in batches for k in b["key"]]
+    assert len(keys) == 3 and keys == [k for b in probe_batches(shards, 3, cfg, rank1, first_masks, None)
+                                       for k in b["key"]]
+    # reading the probe leaves the random streams alone (a DataLoader draws its base seed)
+    torch.manual_seed(0)
+    ref = torch.rand(3)
+    torch.manual_seed(0)
+    probe_batches(shards, 3, cfg, solo, first_masks, None)
+    assert torch.equal(torch.rand(3), ref)
+    # the initial record is the untrained nets (seed 3) on those samples, the final one the saved nets
+    seed_all(3)
+    untrained = JointNets(cfg.models)
+    trained = JointNets(cfg.models)
+    models = load_checkpoint(entry.file("checkpoint.pt"), kind="train")["models"]
+    for name in ("depth", "pose", "flow"):
+        getattr(trained, name).load_state_dict(models[name])
+    for nets, record in ((untrained, probe["initial"]), (trained, probe["final"])):
+        got = probe_terms(nets, batches, cfg, solo)
+        assert set(got) == {"ph", "flow_dp", "flow_net", "smooth", "total"}
+        for t, v in got.items():
+            assert v == pytest.approx(record[t], rel=1e-5, abs=1e-7), t
+    assert probe["final"]["ph"] != probe["initial"]["ph"]
+    # the probe changes no weight: the same run without it ends with the same nets
+    off_path = manifest(site, False, probe_samples=0)
+    run(load_manifest(off_path, REG), REG, ["train"], workers=1, echo=quiet)
+    off = train_entry(off_path)
+    assert json.loads(off.file("summary.json").read_text())["probe"] is None
+    other = load_checkpoint(off.file("checkpoint.pt"), kind="train")["models"]
+    for name in ("depth", "pose", "flow"):
+        for k, v in models[name].items():
+            assert torch.equal(v, other[name][k]), (name, k)
+
+
 @pytest.mark.parametrize("mode", ["cached", "initial"])
 def test_cached_flow_target_follows_the_masks_or_stays_initial(site: Path, monkeypatch, mode: str) -> None:
     """``flow_target: cached``: epoch 0's L_flow target is the flow stage's (DIS) entry, epoch 1's the
@@ -166,7 +216,7 @@ def test_cached_flow_target_follows_the_masks_or_stays_initial(site: Path, monke
 
     monkeypatch.setattr(step_mod, "joint_objectives", spy)
     monkeypatch.setattr(step_mod, "paper_objectives", paper)
-    m = load_manifest(manifest(site, False, flow_target=mode), REG)
+    m = load_manifest(manifest(site, False, flow_target=mode, probe_samples=0), REG)  # training steps only
     run(m, REG, ["train"], workers=1, echo=quiet)
     nodes = resolve(m, REG, ["train"])
     summary = json.loads(nodes["train"].entry.file("summary.json").read_text())

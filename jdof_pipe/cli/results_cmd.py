@@ -40,16 +40,47 @@ def flow_lines(summary: dict[str, Any]) -> list[str]:
     return lines
 
 
+LOSS_TERMS = ("ph", "flow_dp", "flow_net", "smooth", "total")
+
+
+def train_lines(summary: dict[str, Any]) -> list[str]:
+    """Loss terms: first / final epoch means of the metrics log and the loss probe's initial /
+    final values (same samples, same masks: ``jdof_pipe.train.probe``); a term that is zero
+    throughout (e.g. smooth at weight 0) is left out."""
+    probe = summary.get("probe") or {}
+    cols = [("first epoch", summary.get("first_epoch") or {}), ("final epoch", summary.get("final_epoch") or {}),
+            ("probe initial", probe.get("initial") or {}), ("probe final", probe.get("final") or {})]
+    terms = [t for t in LOSS_TERMS if any(c.get(t) for _, c in cols)]
+    head = f"{'term':<10}" + "".join(f"{name:>15}" for name, _ in cols)
+    lines = [head, "-" * len(head)]
+    for t in terms:
+        lines.append(f"{t:<10}" + "".join(f"{c[t]:>15.4f}" if t in c else f"{'-':>15}" for _, c in cols))
+    if probe.get("initial") and probe.get("final"):
+        lower = [t for t in terms if probe["final"].get(t, 0.0) < probe["initial"].get(t, 0.0)]
+        higher = [t for t in terms if t not in lower]
+        lines.append(f"probe ({probe.get('samples')} samples, mask entry {probe.get('mask_entry')}): lower after "
+                     f"training: {', '.join(lower) or 'none'}" + (f"; not lower: {', '.join(higher)}" if higher else ""))
+    return lines
+
+
 @click.command("results")
 @manifest_option
 @cache_root_option
 def results(manifest_path: Path, cache_root: Path | None) -> None:
-    """Print the depth and flow tables of the manifest's evaluation entries and the report's path."""
+    """Print the training loss terms (epoch means and the loss probe), the depth and flow tables of the
+    manifest's evaluation entries and the report's path."""
     from jdof_pipe.resolve import resolve
 
     manifest, registry = open_manifest(manifest_path, cache_root)
     nodes = resolve(manifest, registry)
     shown = False
+    train = nodes.get("train")
+    if train is not None and train.entry.is_complete() and train.entry.file("summary.json").is_file():
+        summary = json.loads(train.entry.file("summary.json").read_text())
+        click.echo(f"\nTraining losses (train {train.entry.key}, {summary.get('steps', '?')} steps):")
+        for line in train_lines(summary):
+            click.echo("  " + line)
+        shown = True
     for stage, title, fn in (("evaluate-depth", "Depth", depth_lines), ("evaluate-flow", "Optical flow", flow_lines)):
         node = nodes.get(stage)
         if node is None or not node.entry.is_complete():

@@ -23,7 +23,8 @@ def _train_summary(entry: Entry) -> dict[str, Any]:
 
 
 def training_section(entry: Entry) -> str:
-    """Loss curves (the trainer's ``curves.png``) and first / final epoch means of the loss terms."""
+    """Loss curves (the trainer's ``curves.png``), first / final epoch means of the loss terms and the
+    loss probe's initial / final values (``jdof_pipe.train.probe``) when the run recorded them."""
     s = _train_summary(entry)
     body = [note(f"method {s.get('method', '?')}, {s.get('epochs', '?')} epochs, {s.get('steps', '?')} steps; "
                  f"train entry {entry.key}.")]
@@ -35,6 +36,14 @@ def training_section(entry: Entry) -> str:
         rows = [(label, [f"<td>{e[t]:.4f}</td>" if t in e else "<td>&ndash;</td>" for t in terms])
                 for label, e in epochs]
         body.append(html_table(["epoch mean"] + list(terms), rows))
+    probe = s.get("probe") or {}
+    if probe.get("initial") and probe.get("final"):
+        body.append(note(f"loss probe: the same {probe.get('samples')} samples with the first masks (segment entry "
+                         f"{probe.get('mask_entry')}), scored by the initial and the final networks."))
+        terms = [t for t in TERMS if probe["initial"].get(t) or probe["final"].get(t)]
+        rows = [(label, [f"<td>{probe[k][t]:.4f}</td>" for t in terms])
+                for label, k in (("initial nets", "initial"), ("final nets", "final"))]
+        body.append(html_table(["probe"] + terms, rows))
     return section("Training", "".join(body))
 
 

@@ -17,7 +17,8 @@ FLOW_TARGETS = ("flownet", "cached", "initial")
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run. ``refresh_every`` is in epochs (0 = never); ``checkpoint_every`` in
-    optimiser steps (0 = only at epoch ends); ``max_steps_per_epoch`` None = the whole epoch."""
+    optimiser steps (0 = only at epoch ends); ``max_steps_per_epoch`` None = the whole epoch;
+    ``probe_samples``: the loss probe's size (:mod:`jdof_pipe.train.probe`; 0 = off)."""
 
     method: str
     bilateral: bool
@@ -41,6 +42,7 @@ class TrainConfig:
     smoothness_weight: float = 0.0
     flow_target: str = "flownet"
     max_regions: int | None = None
+    probe_samples: int = 0
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], where: str = "stages.train.params") -> TrainConfig:
@@ -68,6 +70,7 @@ class TrainConfig:
             smoothness_weight=float(params.get("smoothness_weight", 0.0)),
             flow_target=flow_target,
             max_regions=None if params.get("max_regions") is None else int(params["max_regions"]),
+            probe_samples=int(params.get("probe_samples", 0)),
         )
 
     @property

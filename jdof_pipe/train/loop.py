@@ -27,6 +27,7 @@ from jdof_pipe.train.malloc import keep_freed_memory
 from jdof_pipe.train.metrics_log import MetricsLog
 from jdof_pipe.train.optim import build_optimizers, step_schedulers
 from jdof_pipe.train.outputs import write_outputs
+from jdof_pipe.train.probe import probe_batches, probe_terms
 from jdof_pipe.train.reader import make_loader, make_stream, steps_in_epoch
 from jdof_pipe.train.refresh import flow_of, open_segment, refresh_masks
 from jdof_pipe.train.rng import capture_rng, restore_rng, seed_all
@@ -90,6 +91,10 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
     cached_flow = flow_of(behind) if cfg.uses_cached_flow and behind is not None else None
     shards = ctx.inputs["shards"]
     current: dict[str, Any] = {}
+    first_flow = flow_of(masks_in) if cfg.uses_cached_flow and masks_in is not None else None
+    probe = probe_batches(shards, seed, cfg, env, masks_in, first_flow) if env.is_main else []
+    if payload is None and probe:
+        state.probe_initial = probe_terms(nets, probe, cfg, env)  # before the first step
 
     def checkpoint() -> None:
         state.reader = current["stream"].state_dict(consumed=state.consumed) if state.consumed else None
@@ -141,7 +146,10 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
     if not env.is_main:
         return None
     rng = [capture_rng()]
-    return write_outputs(writer, train_payload(nets, optims, scheds, state, rng, cfg), nets, state, cfg, work)
+    probed = {"samples": sum(len(b["key"]) for b in probe), "mask_entry": masks_in.key if masks_in is not None else None,
+              "initial": state.probe_initial, "final": probe_terms(nets, probe, cfg, env)} if probe else None
+    return write_outputs(writer, train_payload(nets, optims, scheds, state, rng, cfg), nets, state, cfg, work,
+                         probed)
 
 
 def cleanup_work(ctx: Context) -> None:

@@ -33,20 +33,23 @@ def epoch_means(rows: Sequence[dict[str, Any]]) -> dict[int, dict[str, float]]:
     return out
 
 
-def summary(rows: Sequence[dict[str, Any]], state: TrainState, cfg: TrainConfig) -> dict[str, Any]:
-    """What ``summary.json`` holds (also copied into the entry's meta on completion)."""
+def summary(rows: Sequence[dict[str, Any]], state: TrainState, cfg: TrainConfig,
+            probe: dict[str, Any] | None = None) -> dict[str, Any]:
+    """What ``summary.json`` holds (also copied into the entry's meta on completion); ``probe``:
+    the loss probe's record (:mod:`jdof_pipe.train.probe`), None when it was off."""
     means = epoch_means(rows)
     first, last = (means[min(means)], means[max(means)]) if means else ({}, {})
     return {
         "method": cfg.method, "bilateral": cfg.bilateral, "epochs": cfg.epochs, "steps": state.step,
         "first_epoch": first, "final_epoch": last, "per_epoch": {str(e): m for e, m in means.items()},
         "mask_entries": dict(state.mask_history), "produces": [list(p) for p in state.produces],
+        "probe": probe,
     }
 
 
 def write_outputs(writer: PartWriter, payload: dict[str, Any], nets: JointNets, state: TrainState,
-                  cfg: TrainConfig, work: Path) -> dict[str, Any]:
-    """Write every output file; returns the summary."""
+                  cfg: TrainConfig, work: Path, probe: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write every output file; returns the summary (``probe``: see :func:`summary`)."""
     save_checkpoint(writer.path("checkpoint.pt"), "train", payload)
     save_flownet(writer.path("flownet.pt"), nets.flow, cfg.models, info={"steps": state.step, "method": cfg.method})
     shutil.copyfile(work / "metrics.csv", writer.path("metrics.csv"))
@@ -57,6 +60,6 @@ def write_outputs(writer: PartWriter, payload: dict[str, Any], nets: JointNets, 
     if tb.is_dir():
         for f in sorted(p for p in tb.rglob("*") if p.is_file()):
             shutil.copyfile(f, writer.path(f"tb/{f.relative_to(tb).as_posix()}"))
-    info = summary(rows, state, cfg)
+    info = summary(rows, state, cfg, probe)
     writer.path("summary.json").write_text(json.dumps(info, indent=1, sort_keys=True) + "\n")
     return info

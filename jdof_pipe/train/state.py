@@ -14,7 +14,8 @@ class TrainState:
     ``mask_key``: the segment entry the current epoch reads; ``refreshed_for``: the last epoch a
     mask refresh was made for (-1: none); ``mask_history``: ``{epoch: segment key}``;
     ``produces``: ``[[stage, key], ...]`` entries made by refreshes; ``metrics_rows``: rows of
-    the metrics log that belong to the checkpointed state (later ones are dropped on resume)."""
+    the metrics log that belong to the checkpointed state (later ones are dropped on resume);
+    ``probe_initial``: the loss probe's terms before the first step (:mod:`.probe`)."""
 
     epoch: int = 0
     step: int = 0
@@ -25,6 +26,7 @@ class TrainState:
     mask_history: dict[str, str] = field(default_factory=dict)
     produces: list[list[str]] = field(default_factory=list)
     metrics_rows: int = 0
+    probe_initial: dict[str, float] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -1,0 +1,49 @@
+"""`jdof-pipe results`: the training-loss table (epoch means and the loss probe) from a train summary."""
+
+from __future__ import annotations
+
+from jdof_pipe.cli.results_cmd import train_lines
+
+SUMMARY = {
+    "first_epoch": {"ph": 0.8, "flow_dp": 7.0, "flow_net": 3.9, "smooth": 0.0, "total": 5.5},
+    "final_epoch": {"ph": 0.4, "flow_dp": 5.0, "flow_net": 4.1, "smooth": 0.0, "total": 5.0},
+    "probe": {"samples": 8, "mask_entry": "abc",
+              "initial": {"ph": 1.0, "flow_dp": 8.0, "flow_net": 4.0, "smooth": 0.0, "total": 6.0},
+              "final": {"ph": 0.9, "flow_dp": 4.0, "flow_net": 4.5, "smooth": 0.0, "total": 5.0}},
+}
+
+
+def test_table_has_a_row_per_nonzero_term_and_names_what_the_probe_lowered() -> None:
+    lines = train_lines(SUMMARY)
+    assert lines[0].split() == ["term", "first", "epoch", "final", "epoch", "probe", "initial", "probe", "final"]
+    rows = {line.split()[0]: line.split()[1:] for line in lines[2:-1]}
+    assert list(rows) == ["ph", "flow_dp", "flow_net", "total"]  # smooth is zero throughout
+    assert rows["flow_net"] == ["3.9000", "4.1000", "4.0000", "4.5000"]
+    assert lines[-1] == ("probe (8 samples, mask entry abc): lower after training: ph, flow_dp, total; "
+                         "not lower: flow_net")
+
+
+def test_without_a_probe_only_the_epoch_means() -> None:
+    lines = train_lines({k: v for k, v in SUMMARY.items() if k != "probe"} | {"probe": None})
+    assert len(lines) == 2 + 4 and not any(line.startswith("probe (") for line in lines)
+    assert lines[2].split() == ["ph", "0.8000", "0.4000", "-", "-"]
+
+
+def test_report_training_section_shows_the_probe(tmp_path) -> None:
+    import json
+    import re
+
+    from jdof_pipe.report.train_sections import training_section
+
+    class _Entry:
+        key = "k1"
+
+        def file(self, name: str):
+            return tmp_path / name
+
+    (tmp_path / "summary.json").write_text(json.dumps(SUMMARY))
+    html = training_section(_Entry())  # type: ignore[arg-type]
+    cells = re.findall(r"<t[dh][^>]*>([^<]*)</t[dh]>", html)
+    final = cells.index("final nets")
+    assert cells[final + 1:final + 5] == ["0.9000", "4.0000", "4.5000", "5.0000"]  # ph, flow_dp, flow_net, total
+    assert "same 8 samples" in html and "abc" in html
