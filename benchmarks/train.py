@@ -212,9 +212,11 @@ def demo(args: argparse.Namespace) -> None:
     after = evaluate_depth(trained.depth, samples, cfg.models.min_depth, cfg.models.max_depth)
     print(f"machine: {machine(torch.device('cpu'))}; wall time (incl. upstream stages) {seconds:.0f} s")
     print(f"{summary['steps']} steps, {args.epochs} epochs, mask entries per epoch: {summary['mask_entries']}")
-    print(f"{'term':>10} {'first epoch':>12} {'last epoch':>12}")
+    probe = summary.get("probe") or {"initial": {}, "final": {}}  # same samples and masks before / after
+    print(f"{'term':>10} {'first epoch':>12} {'last epoch':>12} {'probe init':>12} {'probe final':>12}")
     for t in ("ph", "flow_dp", "flow_net", "total"):
-        print(f"{t:>10} {summary['first_epoch'][t]:>12.4f} {summary['final_epoch'][t]:>12.4f}")
+        pi, pf = probe["initial"].get(t, float("nan")), probe["final"].get(t, float("nan"))
+        print(f"{t:>10} {summary['first_epoch'][t]:>12.4f} {summary['final_epoch'][t]:>12.4f} {pi:>12.4f} {pf:>12.4f}")
     print(f"AbsRel on {len(samples)} test frames: untrained {before['abs_rel']:.4f}, trained {after['abs_rel']:.4f}"
           f" (a1 {before['a1']:.3f} -> {after['a1']:.3f})")
     print(f"outputs: {entry.path}")

@@ -1,0 +1,86 @@
+"""How much of the demo's result is its seed? The demo's train + evaluation for several seed offsets.
+
+Issue 6 asks that a few CPU minutes of training on the demo manifest lower every loss term and give
+better depth than the untrained network. This script reruns the demo's ``train`` stage (and the
+evaluations after it) with ``seed_offset`` 0, 1, ... (other initial weights and data order; the
+world, shards, flow and masks stay the demo's, so only the first run builds them) and prints, per
+offset, the loss probe's initial -> final value of every term (same samples, same masks:
+``jdof_pipe.train.probe``) and the Eigen-protocol depth metrics the trained net beats the untrained
+one on, next to the machine.
+
+    python benchmarks/demo_seeds.py [-m manifests/synthetic-demo.yaml] [--seeds 4] [--set epochs=6 ...]
+
+``--set KEY=VALUE`` overrides a train param (YAML value) for every run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import cores, cpu_model  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+TERMS = ("ph", "flow_dp", "flow_net", "total")
+
+
+def _cli(*args: str) -> str:
+    res = subprocess.run([sys.executable, "-m", "jdof_pipe.cli.main", *args], capture_output=True, text=True)
+    if res.returncode != 0:
+        raise SystemExit(f"jdof-pipe {' '.join(args)} failed:\n{res.stderr[-2000:]}")
+    return res.stdout
+
+
+def _entry(cache: Path, stage: str, run_out: str) -> Path:
+    key = next(line.split()[1].rstrip(":") for line in run_out.splitlines() if line.startswith(f"{stage} "))
+    return cache / stage / key
+
+
+def one_run(manifest: dict, folder: Path, cache: Path, offset: int, sets: dict) -> dict:
+    """Run ``all`` with this seed offset; returns the train summary's probe and the depth summary."""
+    body = json.loads(json.dumps(manifest))
+    body["stages"]["train"]["params"].update(sets, seed_offset=offset)
+    path = folder / f"seed{offset}.yaml"
+    path.write_text(yaml.safe_dump(body))
+    t0 = time.perf_counter()
+    out = _cli("run", "all", "-m", str(path), "--cache-root", str(cache))
+    train = json.loads((_entry(cache, "train", out) / "summary.json").read_text())
+    depth = json.loads((_entry(cache, "evaluate-depth", out) / "summary.json").read_text())
+    return {"probe": train.get("probe") or {}, "depth": depth, "seconds": time.perf_counter() - t0}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("-m", "--manifest", type=Path, default=ROOT / "manifests/synthetic-demo.yaml")
+    ap.add_argument("--seeds", type=int, default=4, help="seed offsets 0 .. N-1")
+    ap.add_argument("--cache-root", type=Path, default=None, help="default: a temporary folder")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="train param override")
+    args = ap.parse_args()
+    sets = {k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in args.set)}
+    manifest = yaml.safe_load(args.manifest.read_text())
+    print(f"machine: {cpu_model()}, {cores()}; manifest {args.manifest.name}, train overrides {sets or 'none'}")
+    print(f"{'offset':>6} " + " ".join(f"{t + ' init->final':>22}" for t in TERMS)
+          + f" {'AbsRel trained/untr.':>21} {'beats':>6} {'s':>5}")
+    with tempfile.TemporaryDirectory() as tmp:
+        cache = args.cache_root or Path(tmp) / "cache"
+        for offset in range(args.seeds):
+            r = one_run(manifest, Path(tmp), cache, offset, sets)
+            p, models = r["probe"], r["depth"]["models"]
+            cells = [f"{p['initial'][t]:>9.3f} -> {p['final'][t]:<8.3f}{'v' if p['final'][t] < p['initial'][t] else '^'}"
+                     if p else f"{'-':>22}" for t in TERMS]
+            wins = sum(bool(v) for v in r["depth"].get("trained_beats_untrained", {}).values())
+            absrel = f"{models['trained']['all']['abs_rel']:.3f} / {models['untrained']['all']['abs_rel']:.3f}"
+            print(f"{offset:>6} " + " ".join(cells) + f" {absrel:>21} {wins:>4}/7 {r['seconds']:>5.0f}", flush=True)
+    print("v: the probe's final value is lower than its initial one; ^: it is not")
+
+
+if __name__ == "__main__":
+    main()
