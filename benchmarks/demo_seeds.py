@@ -74,8 +74,8 @@ def main() -> None:
         for offset in range(args.seeds):
             r = one_run(manifest, Path(tmp), cache, offset, sets)
             p, models = r["probe"], r["depth"]["models"]
-            cells = [f"{p['initial'][t]:>9.3f} -> {p['final'][t]:<8.3f}{'v' if p['final'][t] < p['initial'][t] else '^'}"
-                     if p else f"{'-':>22}" for t in TERMS]
+            cells = [f"{p['initial'][t]:>9.3f} -> {p['final'][t]:<8.3f}"
+                     f"{'v' if p['final'][t] < p['initial'][t] else '^'}" if p else f"{'-':>22}" for t in TERMS]
             wins = sum(bool(v) for v in r["depth"].get("trained_beats_untrained", {}).values())
             absrel = f"{models['trained']['all']['abs_rel']:.3f} / {models['untrained']['all']['abs_rel']:.3f}"
             print(f"{offset:>6} " + " ".join(cells) + f" {absrel:>21} {wins:>4}/7 {r['seconds']:>5.0f}", flush=True)

@@ -59,7 +59,8 @@ def train_lines(summary: dict[str, Any]) -> list[str]:
         lower = [t for t in terms if probe["final"].get(t, 0.0) < probe["initial"].get(t, 0.0)]
         higher = [t for t in terms if t not in lower]
         lines.append(f"probe ({probe.get('samples')} samples, mask entry {probe.get('mask_entry')}): lower after "
-                     f"training: {', '.join(lower) or 'none'}" + (f"; not lower: {', '.join(higher)}" if higher else ""))
+                     f"training: {', '.join(lower) or 'none'}"
+                     + (f"; not lower: {', '.join(higher)}" if higher else ""))
     return lines
 
 

@@ -146,7 +146,8 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
     if not env.is_main:
         return None
     rng = [capture_rng()]
-    probed = {"samples": sum(len(b["key"]) for b in probe), "mask_entry": masks_in.key if masks_in is not None else None,
+    probed = {"samples": sum(len(b["key"]) for b in probe),
+              "mask_entry": masks_in.key if masks_in is not None else None,
               "initial": state.probe_initial, "final": probe_terms(nets, probe, cfg, env)} if probe else None
     return write_outputs(writer, train_payload(nets, optims, scheds, state, rng, cfg), nets, state, cfg, work,
                          probed)
