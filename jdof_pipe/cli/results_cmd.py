@@ -9,6 +9,7 @@ from typing import Any
 import click
 
 from jdof_pipe.cli.common import cache_root_option, manifest_option, open_manifest
+from jdof_pipe.train.metrics_log import LOSS_TERMS
 
 DEPTH_COLS = (("abs_rel", "AbsRel"), ("sq_rel", "SqRel"), ("rmse", "RMS"), ("rmse_log", "RMSlog"),
               ("a1", "d1"), ("a2", "d2"), ("a3", "d3"))
@@ -38,9 +39,6 @@ def flow_lines(summary: dict[str, Any]) -> list[str]:
             lines.append(f"{model:<22}{mask:>6}{fmt(v.get('epe'), '9.3f')}{fmt(v.get('fl_all'), '10.2f')}"
                          f"{fmt(v.get('fl_bg'), '9.2f')}{fmt(v.get('fl_fg'), '9.2f')}")
     return lines
-
-
-LOSS_TERMS = ("ph", "flow_dp", "flow_net", "smooth", "total")
 
 
 def train_lines(summary: dict[str, Any]) -> list[str]:

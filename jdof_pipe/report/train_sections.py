@@ -13,8 +13,7 @@ from jdof_pipe.report.embed import file_img_tag
 from jdof_pipe.report.page import figure_row, note, section
 from jdof_pipe.report.panels import mask_panels
 from jdof_pipe.report.tables import html_table
-
-TERMS = ("ph", "flow_dp", "flow_net", "smooth", "total")
+from jdof_pipe.train.metrics_log import LOSS_TERMS as TERMS
 
 
 def _train_summary(entry: Entry) -> dict[str, Any]:
