@@ -1,5 +1,6 @@
 # The demo: a synthetic KITTI-format world with exact ground truth, run end to end on a CPU in a few
-# minutes: synth -> shard -> flow (DIS) -> segment -> train (one mask refresh) -> export-gt ->
+# minutes: synth -> shard -> flow (DIS) -> segment, flow-pretrain (FlowNet distilled from DIS) ->
+# train (one mask refresh) -> export-gt ->
 # evaluate-depth / evaluate-flow (with the untrained nets and DIS side by side) -> report.
 #   make demo      (= jdof-pipe run all -m manifests/synthetic-demo.yaml && jdof-pipe results -m ...)
 name: synthetic-demo
@@ -28,6 +29,14 @@ stages:
   segment:
     params: {mode: paper, min_area: 3000}
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
+  flow-pretrain:
+    # the FlowNet's cold start for train (flownet_init: pretrain): 300 steps (~1 min) regressing the
+    # DIS flow bring its EPE against DIS from 8.2 to 3.7 px. Started at ~0 px instead, the FlowNet
+    # could not follow its L_flow target (the synthesised flow grows as depth and pose learn) and that
+    # loss term rose on 3 of 4 seeds (benchmarks/demo_seeds.py)
+    params: {objective: distill, models: demo, epochs: 100, max_steps: 300, batch_size: 4, lr: 0.001,
+             device: cpu}
+    resources: {cpus: 2, gpus: 0, mem: 4G, time: "00:20:00"}
   train:
     # the paper's method at demo widths; 4 epochs of at most 10 steps with one mask refresh (after
     # epoch 2). Two CPU-demo settings (issue 6, benchmarks/depth_oracle.py): max_regions 1 keeps the
@@ -37,7 +46,7 @@ stages:
     # outputs ~no motion; with DIS the PoseNet's translation points forward within 10 steps).
     params: {method: paper, models: demo, epochs: 4, max_steps_per_epoch: 10, batch_size: 4, lr_depth: 0.001,
              lr_pose: 0.001, lr_flow: 0.001, refresh_every: 2, num_workers: 1, checkpoint_every: 0,
-             max_regions: 1, flow_target: initial}
+             max_regions: 1, flow_target: initial, flownet_init: pretrain}
     resources: {cpus: 2, gpus: 0, mem: 8G, time: "01:00:00"}
   export-gt:
     params: {protocol: benchmark, dataset: synthetic, split: demo/test_files.txt}   # dense exact GT

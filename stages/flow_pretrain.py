@@ -1,14 +1,18 @@
-"""Stage ``flow-pretrain``: a self-supervised FlowNet warm-up on the shards (optional cold start).
+"""Stage ``flow-pretrain``: a FlowNet warm-up on the shards (optional cold start of masks and training).
 
-Inputs:    ``shards`` -> the ``shard`` stage's entry (frames t and t+1 of every triplet).
-Params:    ``PARAMS``: the FlowNet widths (``models``: a ModelConfig preset or mapping; its ``flow``
-           widths and ``num_scales`` are used), epochs, batch size, Adam lr, smoothness weight,
-           ``max_steps``, the occlusion-mask schedule, ``seed_offset``; ``device`` and ``workers``
-           are not keyed. Loss: occlusion-masked L_pe (alpha 0.45) both ways + edge-aware
-           smoothness over the multi-scale outputs (``jdof_pipe.flow.pretrain_loss``).
+Inputs:    ``shards`` -> the ``shard`` stage's entry (frames t and t+1 of every triplet); with
+           ``objective: distill`` also ``flow`` -> the ``flow`` stage's entry (the target, e.g. DIS).
+Params:    ``PARAMS``: the objective, the FlowNet widths (``models``: a ModelConfig preset or mapping;
+           its ``flow`` widths and ``num_scales`` are used), epochs, batch size, Adam lr, smoothness
+           weight, ``max_steps``, the occlusion-mask schedule, ``seed_offset``; ``device`` and
+           ``workers`` are not keyed. Loss: ``photometric`` (self-supervised): occlusion-masked L_pe
+           (alpha 0.45) both ways + edge-aware smoothness over the multi-scale outputs
+           (``jdof_pipe.flow.pretrain_loss``); ``distill``: the multi-scale EPE against the cached
+           flow (``jdof_pipe.flow.distill``). A ``distill`` warm-up cannot feed the ``flow`` stage
+           it learns from (``source: pretrain`` would be a stage cycle, refused).
 Outputs:   ``flownet.pt``   a ``kind: flownet`` checkpoint (``jdof_pipe.checkpoint.save_flownet``) that
                             the ``flow`` stage reads with ``source: checkpoint``
-           ``metrics.csv``  one row per optimiser step (``jdof_pipe.flow.pretrain.METRICS``)
+           ``metrics.csv``  one row per optimiser step (``jdof_pipe.flow.objectives.metrics``)
            ``summary.json`` steps, samples, per-epoch mean loss terms, the final mean flow
 Parts:     one (``pretrain``). Under torchrun every rank trains its share of the samples (DDP,
            gloo on CPU / nccl on GPU) and rank 0 commits the files.
@@ -27,6 +31,7 @@ import sys
 from typing import TYPE_CHECKING, Any, Mapping
 
 from jdof_pipe.errors import UserError
+from jdof_pipe.flow.objectives import OBJECTIVES, TERMS, metrics
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
 
@@ -34,6 +39,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from jdof_pipe.models import ModelConfig
 
 PARAMS = {
+    "objective": Param("photometric", str, "photometric (self-supervised: L_pe + smoothness) or distill (regress "
+                       "the flow stage's flow, e.g. DIS: a FlowNet near the real flow in a few CPU minutes)",
+                       choices=OBJECTIVES),
     "models": Param("demo", (str, dict), "ModelConfig preset name or mapping (the flow widths and "
                     "num_scales are used)"),
     "epochs": Param(20, int, "passes over the shards", minimum=1),
@@ -49,6 +57,12 @@ PARAMS = {
     "workers": Param(0, int, "DataLoader worker processes", minimum=0, keyed=False),
 }
 PART = "pretrain"
+
+
+def _inputs(params: Mapping[str, Any], manifest: Manifest) -> dict[str, str]:
+    if params["objective"] == "distill":
+        return {"shards": "shard", "flow": "flow"}
+    return {"shards": "shard"}
 
 
 def _model_config(params: Mapping[str, Any], manifest: Manifest) -> "ModelConfig":
@@ -106,6 +120,7 @@ def _train(ctx: Context, w: PartWriter, device: Any) -> None:
     from jdof_pipe.checkpoint import save_flownet
     from jdof_pipe.data.shard_entry import shard_list
     from jdof_pipe.flow.pretrain import PretrainConfig, pretrain_flownet, shard_pairs
+    from jdof_pipe.train.reader import flow_lookup
     from jdof_pipe.models import FlowNet
 
     p = ctx.params
@@ -122,30 +137,35 @@ def _train(ctx: Context, w: PartWriter, device: Any) -> None:
     paths, counts = [r["path"] for r in rows], [int(r["count"]) for r in rows]
     config = PretrainConfig(epochs=p["epochs"], lr=float(p["lr"]), smoothness=float(p["smoothness"]),
                             max_steps=p["max_steps"], occlusion_from=p["occlusion_from"],
-                            max_occluded=float(p["max_occluded"]))
+                            max_occluded=float(p["max_occluded"]), objective=p["objective"])
+    target = flow_lookup(ctx.inputs["flow"]) if config.objective == "distill" else None
     world = dist.get_world_size() if dist.is_initialized() else 1
     total = config.epochs * math.ceil(math.ceil(sum(counts) / world) / p["batch_size"])  # pad policy
     total = min(total, config.max_steps or total)
     with tqdm(total=total, desc="flow-pretrain", unit="step", disable=None, leave=False, file=sys.stderr) as bar:
         def log(row: dict[str, Any]) -> None:
             bar.update(1)
-            bar.set_postfix(loss=f"{row['loss']:.4f}", occ=f"{row['occluded']:.2f}", refresh=False)
+            extra = {"epe": f"{row['epe']:.3f}"} if "epe" in row else {"occ": f"{row['occluded']:.2f}"}
+            bar.set_postfix(loss=f"{row['loss']:.4f}", **extra, refresh=False)
 
-        history = pretrain_flownet(model, lambda e: shard_pairs(paths, counts, p["batch_size"], seed, e, p["workers"]),
-                                   config, device, log)
+        def batches(epoch: int) -> Any:
+            return shard_pairs(paths, counts, p["batch_size"], seed, epoch, p["workers"], flow=target)
+
+        history = pretrain_flownet(model, batches, config, device, log)
     if not history:
         raise UserError(f"stage flow-pretrain: the shards of {ctx.inputs['shards'].path} gave no training batch")
-    info = {"stage": "flow-pretrain", "shards_key": ctx.inputs["shards"].key, "seed": seed, "steps": len(history)}
+    info = {"stage": "flow-pretrain", "objective": config.objective, "shards_key": ctx.inputs["shards"].key,
+            "seed": seed, "steps": len(history)}
+    if target is not None:
+        info["flow_key"] = ctx.inputs["flow"].key
     save_flownet(w.path("flownet.pt"), net, cfg, info=info)
-    w.path("metrics.csv").write_text(_csv(history))
+    w.path("metrics.csv").write_text(_csv(history, config.objective))
     w.path("summary.json").write_text(json.dumps(_summary(history, info, device.type), indent=1) + "\n")
 
 
-def _csv(history: list[dict[str, Any]]) -> str:
-    from jdof_pipe.flow.pretrain import METRICS
-
+def _csv(history: list[dict[str, Any]], objective: str) -> str:
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(METRICS), lineterminator="\n")
+    writer = csv.DictWriter(buf, fieldnames=list(metrics(objective)), lineterminator="\n")
     writer.writeheader()
     writer.writerows({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()} for row in history)
     return buf.getvalue()
@@ -155,7 +175,7 @@ def _summary(history: list[dict[str, Any]], info: dict[str, Any], device: str) -
     epochs = []
     for e in sorted({r["epoch"] for r in history}):
         rows = [r for r in history if r["epoch"] == e]
-        means = {k: sum(r[k] for r in rows) / len(rows) for k in ("loss", "photometric", "smoothness", "occluded")}
+        means = {k: sum(r[k] for r in rows) / len(rows) for k in TERMS[info["objective"]]}
         epochs.append({"epoch": e, "steps": len(rows), **means})
     last = history[-1]
     return {**info, "samples": last["samples"], "device": device, "epochs": epochs,
@@ -164,8 +184,8 @@ def _summary(history: list[dict[str, Any]], info: dict[str, Any], device: str) -
 
 
 STAGE = Stage(
-    name="flow-pretrain", version="3", doc=__doc__.splitlines()[0].split(": ", 1)[1],
+    name="flow-pretrain", version="4", doc=__doc__.splitlines()[0].split(": ", 1)[1],
     params=PARAMS, outputs=["flownet.pt", "metrics.csv", "summary.json"], parts=lambda ctx: [PART],
-    run_part=_run_part, inputs={"shards": "shard"}, validate=_validate, sharded=False, distributed=True,
+    run_part=_run_part, inputs=_inputs, validate=_validate, sharded=False, distributed=True,
     resources=Resources(cpus=4, gpus=1, mem="16G", time="04:00:00"),
 )

@@ -15,7 +15,9 @@ Parts:     one, ``model``. ``distributed``: under torchrun every rank trains (DD
            and at each epoch end); a rerun after a crash continues from there. SIGUSR2 (SLURM's
            ``--signal``) checkpoints at the next step and exits 75 (``jdof_pipe.train.preempt``).
            ``init_checkpoint``: a fresh run starts from another train checkpoint's weights; its
-           sha256 is keyed, not its path (``jdof_pipe.train.init_weights``).
+           sha256 is keyed, not its path (``jdof_pipe.train.init_weights``). ``flownet_init:
+           pretrain`` adds the input ``flownet`` -> the ``flow-pretrain`` stage's entry, whose FlowNet
+           starts the run (e.g. distilled from DIS: ``objective: distill`` there).
 Resources: the whole machine (a GPU on a cluster; ``srun torchrun`` across nodes).
 """
 
@@ -23,8 +25,10 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
+from jdof_pipe.errors import UserError
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
+from jdof_pipe.train.init_weights import FLOWNET_INITS
 
 PARAMS = {
     "method": Param("paper", str, "paper (per-region masks, bilateral L_ph, L_flow) or the monodepth2 "
@@ -70,6 +74,9 @@ PARAMS = {
                     keyed=False),
     "amp": Param(True, bool, "bf16 autocast and channels_last on GPU (ignored on CPU)", keyed=False),
     "seed_offset": Param(0, int, "added to the manifest seed for init, data order and noise"),
+    "flownet_init": Param("random", str, "the FlowNet's initial weights: random (seeded) or pretrain (the "
+                          "flow-pretrain stage's FlowNet, e.g. distilled from DIS; same models widths)",
+                          choices=FLOWNET_INITS),
     "init_checkpoint": Param(None, (str, type(None)), "a train checkpoint.pt whose network weights start a fresh "
                              "run (not its optimisers or epoch; e.g. Cityscapes -> KITTI); its sha256 is keyed, "
                              "not its path", keyed=False),
@@ -77,15 +84,19 @@ PARAMS = {
 
 
 def _inputs(params: Mapping[str, Any], manifest: Manifest) -> dict[str, str]:
-    if params["method"] == "monodepth2":
-        return {"shards": "shard"}
-    return {"shards": "shard", "masks": "segment"}
+    roles = {"shards": "shard"} if params["method"] == "monodepth2" else {"shards": "shard", "masks": "segment"}
+    if params["flownet_init"] == "pretrain":
+        roles["flownet"] = "flow-pretrain"
+    return roles
 
 
 def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
     from jdof_pipe.models import ModelConfig
 
     ModelConfig.from_dict(params["models"], where=manifest.where("stages", "train", "params", "models"))
+    if params["flownet_init"] == "pretrain" and params["init_checkpoint"]:
+        raise UserError(f"{manifest.where('stages', 'train', 'params')}: flownet_init: pretrain and "
+                        "init_checkpoint both set the FlowNet's weights; keep one")
 
 
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
@@ -110,7 +121,7 @@ def _finalize(ctx: Context, writer: PartWriter) -> None:
 
 
 STAGE = Stage(
-    name="train", version="3", doc="joint DepthNet/PoseNet/FlowNet training with periodic mask refresh (DDP)",
+    name="train", version="4", doc="joint DepthNet/PoseNet/FlowNet training with periodic mask refresh (DDP)",
     params=PARAMS, outputs=["checkpoint.pt", "flownet.pt", "metrics.csv", "curves.png", "summary.json"],
     parts=lambda ctx: ["model"], run_part=_run_part, finalize=_finalize, inputs=_inputs, validate=_validate,
     key_extra=_key_extra,

@@ -17,6 +17,7 @@ def test_run_all_then_results(tmp_path: Path) -> None:
     st["synth"]["params"].update(width=128, height=48, drives=2, frames_per_drive=5, flow2015_pairs=2,
                                  cityscapes_sequences=0)
     st["shard"]["params"].update(width=128, height=48, samples_per_shard=2)
+    st["flow-pretrain"]["params"].update(max_steps=2, batch_size=2)
     st["train"]["params"].update(epochs=2, refresh_every=1, batch_size=2, max_steps_per_epoch=1, num_workers=0)
     m = tmp_path / "demo.yaml"
     m.write_text(yaml.safe_dump(demo))

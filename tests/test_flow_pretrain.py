@@ -1,6 +1,8 @@
 """FlowNet warm-up: the forward-backward occlusion test on hand-computed fields, the mask cap, a
 short pretrain on a known shift, and the ``flow-pretrain`` stage end to end through the runner
-(shard -> flow-pretrain -> flow with the produced checkpoint), reproducible from its seed."""
+(shard -> flow-pretrain -> flow with the produced checkpoint), reproducible from its seed; the
+``distill`` objective on a known flow and its stage cycle (the stage through the runner with
+``train``'s ``flownet_init``: tests/test_train_init.py)."""
 
 from __future__ import annotations
 
@@ -22,7 +24,9 @@ from jdof_pipe.data.shard_entry import iter_part_frames
 from jdof_pipe.errors import UserError
 from jdof_pipe.flow.checkpoint import CheckpointFlow
 from jdof_pipe.flow.occlusion import fb_occlusion
-from jdof_pipe.flow.pretrain import METRICS, PretrainConfig, pretrain_flownet
+from jdof_pipe.flow.distill import distill_step
+from jdof_pipe.flow.objectives import METRICS, metrics
+from jdof_pipe.flow.pretrain import PretrainConfig, pretrain_flownet
 from jdof_pipe.flow.pretrain_loss import warmup_loss
 from jdof_pipe.manifest import load_manifest
 from jdof_pipe.models import FlowNet, ModelConfig, UNetConfig
@@ -257,3 +261,35 @@ def test_ddp_two_ranks_match_one_process(tmp_path: Path) -> None:
         assert torch.equal(ranks[0][name], ranks[1][name]), name  # DDP keeps the ranks in step
         torch.testing.assert_close(ranks[0][name], value, rtol=1e-4, atol=2e-5)  # other data: ~2e-3
     assert any(not torch.equal(single[n], init[n]) for n in single)  # the 2 steps changed the weights
+
+
+# -- the distill objective: regress a cached flow ------------------------------------------------
+
+def test_distill_learns_a_known_flow_and_checks_the_target_shape() -> None:
+    rng = np.random.default_rng(2)
+    pairs = [_sequence(rng, 2) for _ in range(4)]
+    cur, nxt = _chw([p[0] for p in pairs]), _chw([p[1] for p in pairs])
+    target = _const(H, W, *SHIFT).expand(4, 2, H, W).contiguous()
+    torch.manual_seed(0)
+    net = FlowNet(WIDTHS, 3)
+    rows = pretrain_flownet(net, lambda e: ((cur[i:i + 2], nxt[i:i + 2], target[i:i + 2]) for i in (0, 2)),
+                            PretrainConfig(epochs=100, lr=2e-3, smoothness=0.1, max_steps=40, objective="distill"),
+                            torch.device("cpu"))
+    assert list(rows[0]) == list(metrics("distill")) and len(rows) == 40
+    assert rows[0]["target_px"] == pytest.approx(float(np.hypot(*SHIFT)), rel=1e-6)
+    assert rows[0]["epe"] == pytest.approx(rows[0]["target_px"], rel=0.05)  # the untrained net outputs ~0
+    last = np.mean([r["epe"] for r in rows[-5:]])
+    assert last < 0.25 * rows[0]["epe"], (rows[0]["epe"], last)
+    with pytest.raises(ValueError, match="does not fit"):
+        distill_step(net, torch.optim.Adam(net.parameters()), cur[:2], nxt[:2], target[:1])
+    with pytest.raises(ValueError, match="needs"):
+        pretrain_flownet(net, lambda e: [(cur[:2], nxt[:2])], PretrainConfig(epochs=1, lr=1e-3, smoothness=0.0,
+                                                                            objective="distill"), torch.device("cpu"))
+
+
+def test_distill_from_a_flow_stage_fed_by_it_is_a_stage_cycle(tiny_kitti: Path) -> None:
+    man = _manifest(tiny_kitti, {"objective": "distill"}, flow={"source": "pretrain"})
+    with pytest.raises(UserError, match="stage cycle: flow -> flow-pretrain -> flow"):
+        resolve(man, REG, ["flow"])
+    with pytest.raises(UserError, match="objective"):
+        _manifest(tiny_kitti, {"objective": "supervised"})

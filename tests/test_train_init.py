@@ -1,9 +1,13 @@
 """``init_checkpoint`` on the ``train`` stage: a fresh run starts from another train checkpoint's
 network weights (not its optimisers or counters); the key hashes the file's bytes, not its path;
-a missing, corrupt, wrong-kind or mis-shaped file is exit 2 with one line naming it."""
+a missing, corrupt, wrong-kind or mis-shaped file is exit 2 with one line naming it.
+``flownet_init: pretrain``: only the FlowNet starts from the ``flow-pretrain`` stage's checkpoint
+(here distilled from the ``flow`` stage's DIS flow through the runner)."""
 
 from __future__ import annotations
 
+import csv
+import json
 import shutil
 from pathlib import Path
 
@@ -12,12 +16,15 @@ import torch
 import yaml
 from click.testing import CliRunner
 
+import stages.flow_pretrain
 from jdof_pipe.cache.keys import cache_key
-from jdof_pipe.checkpoint import load_checkpoint, save_checkpoint
+from jdof_pipe.checkpoint import load_checkpoint, load_flownet, save_checkpoint
 from jdof_pipe.cli.main import cli
 from jdof_pipe.errors import UserError
+from jdof_pipe.flow.objectives import metrics
 from jdof_pipe.manifest import load_manifest
 from jdof_pipe.models import JointNets, ModelConfig
+from jdof_pipe.registry import Registry
 from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
 from jdof_pipe.train.init_weights import load_init_weights
@@ -126,3 +133,52 @@ def test_a_bad_file_is_exit_2_with_one_line_naming_it(source: Path, tmp_path: Pa
     if p.is_file():  # the same check in-process names the file too
         with pytest.raises(UserError, match=str(p)):
             load_init_weights(JointNets(ModelConfig.from_dict(TINY)), p)
+
+
+# -- flownet_init: pretrain: the FlowNet starts from the flow-pretrain stage (distilled from DIS) -------
+
+PRE_REG = Registry({**{n: REG.get(n) for n in REG.names()}, "flow-pretrain": stages.flow_pretrain.STAGE})
+PRETRAIN = {"objective": "distill", "models": TINY, "epochs": 1, "max_steps": 2, "batch_size": 2, "device": "cpu"}
+
+
+def write_pretrain_manifest(folder: Path, name: str, pretrain: dict | None = None, **train: object) -> Path:
+    path = folder / f"{name}.yaml"
+    body = yaml.safe_load(write_manifest(folder, name, **train).read_text())
+    body["stages"].update(flow=UPSTREAM["flow"], **{"flow-pretrain": {"params": {**PRETRAIN, **(pretrain or {})}}})
+    path.write_text(yaml.safe_dump(body))
+    return path
+
+
+def test_flownet_init_pretrain_starts_the_flownet_from_the_distilled_checkpoint(source: Path) -> None:
+    folder = source.parents[3]
+    m = write_pretrain_manifest(folder, "pre", epochs=0, flownet_init="pretrain")
+    run(load_manifest(m, PRE_REG), PRE_REG, ["train"], workers=1, echo=lambda _: None)
+    nodes = resolve(load_manifest(m, PRE_REG), PRE_REG, ["train"])
+    pre, node = nodes["flow-pretrain"], nodes["train"]
+    assert node.input_keys["flownet"] == pre.key and pre.input_keys["flow"] == nodes["flow"].key
+    summary = json.loads(pre.entry.file("summary.json").read_text())
+    assert (summary["objective"], summary["flow_key"], summary["steps"]) == ("distill", nodes["flow"].key, 2)
+    with open(pre.entry.file("metrics.csv"), newline="") as f:
+        assert next(csv.reader(f)) == list(metrics("distill"))
+    got = load_checkpoint(node.entry.file("checkpoint.pt"), kind="train")["models"]
+    distilled = load_flownet(pre.entry.file("flownet.pt")).state_dict()
+    seed_all(3)
+    fresh = JointNets(ModelConfig.from_dict(TINY))
+    for k, v in distilled.items():
+        assert torch.equal(got["flow"][k], v), k
+    assert any(not torch.equal(v, fresh.flow.state_dict()[k]) for k, v in distilled.items())
+    for net in ("depth", "pose"):  # only the FlowNet comes from the file
+        for k, v in getattr(fresh, net).state_dict().items():
+            assert torch.equal(got[net][k], v), (net, k)
+    assert node.key != train_node(write_manifest(folder, "pre-off", epochs=0)).key
+
+
+def test_flownet_init_errors_are_one_line(source: Path) -> None:
+    folder = source.parents[3]
+    with pytest.raises(UserError, match="flownet_init: pretrain and init_checkpoint"):
+        load_manifest(write_pretrain_manifest(folder, "both", flownet_init="pretrain",
+                                              init_checkpoint=str(source)), PRE_REG)
+    wide = dict(TINY, flow={"widths": [4, 8, 8, 8, 16]})
+    m = write_pretrain_manifest(folder, "wide", {"models": wide}, epochs=0, flownet_init="pretrain")
+    with pytest.raises(UserError, match="flownet.pt: flownet_init: pretrain: the flow-pretrain FlowNet does not fit"):
+        run(load_manifest(m, PRE_REG), PRE_REG, ["train"], workers=1, echo=lambda _: None)

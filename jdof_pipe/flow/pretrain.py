@@ -1,10 +1,16 @@
-"""The self-supervised FlowNet warm-up loop (optional cold start of the motion masks, DESIGN §1).
+"""The FlowNet warm-up loop (optional cold start of the motion masks and of joint training, DESIGN §1).
 
-Each step runs the FlowNet once on ``2B`` stacked pairs, ``[t, t+1]`` then ``[t+1, t]``, so the
-forward and backward flows of the occlusion test come from the same call, and takes an Adam step
-on :func:`jdof_pipe.flow.pretrain_loss.warmup_loss`. The loop knows nothing of shards: it takes a
-function ``epoch -> batches``; :func:`shard_pairs` is that function for a ``shard`` entry (the
-streaming reader: seeded order, exact DDP x worker split). On CPU the same seed gives the same
+Two objectives (:class:`PretrainConfig` ``objective``):
+
+* ``photometric`` (self-supervised): each step runs the FlowNet once on ``2B`` stacked pairs,
+  ``[t, t+1]`` then ``[t+1, t]``, so the forward and backward flows of the occlusion test come from
+  the same call, and takes an Adam step on :func:`jdof_pipe.flow.pretrain_loss.warmup_loss`;
+* ``distill``: regress a cached flow, e.g. DIS (:func:`jdof_pipe.flow.distill.distill_step`); the
+  batches then carry the target flow as a third tensor.
+
+The loop knows nothing of shards: it takes a function ``epoch -> batches``; :func:`shard_pairs` is
+that function for a ``shard`` entry (the streaming reader: seeded order, exact DDP x worker split),
+joined with a ``flow`` entry's arrays for ``distill``. On CPU the same seed gives the same
 weights. Under an initialised ``torch.distributed`` pass a DDP-wrapped net; the stream splits
 samples by rank and ``pad`` gives every rank the same number of steps.
 """
@@ -12,18 +18,21 @@ samples by rank and ``pad`` gives every rank the same number of steps.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from functools import partial
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
 import torch
 from torch import Tensor
 from torch.utils.data import DataLoader
 
+from jdof_pipe.flow.distill import distill_step
+from jdof_pipe.flow.objectives import OBJECTIVES
 from jdof_pipe.flow.occlusion import A1, A2
 from jdof_pipe.flow.pretrain_loss import MAX_OCCLUDED, warmup_loss
 from jdof_pipe.losses.photometric import ALPHA
 
-Batch = tuple[Tensor, Tensor]  # frames t and t+1, (B, 3, H, W) uint8 RGB
-METRICS = ("epoch", "step", "samples", "loss", "photometric", "smoothness", "occluded", "mean_u", "mean_v")
+# frames t and t+1, (B, 3, H, W) uint8 RGB; for ``distill`` also the target flow (B, 2, H, W) px
+Batch = tuple[Tensor, ...]
 
 
 @dataclass(frozen=True)
@@ -33,7 +42,8 @@ class PretrainConfig:
     Adam at a constant ``lr``; ``max_steps`` (None: all epochs) caps the total number of steps;
     ``smoothness`` weights the edge-aware term; the occlusion mask applies from step
     ``occlusion_from`` on (before it, every in-image pixel counts) and only in images where it
-    covers at most ``max_occluded`` of the pixels; alpha, a1, a2 as DESIGN / UnFlow."""
+    covers at most ``max_occluded`` of the pixels; alpha, a1, a2 as DESIGN / UnFlow. With
+    ``objective="distill"`` the smoothness and occlusion settings are unused."""
 
     epochs: int
     lr: float
@@ -44,6 +54,11 @@ class PretrainConfig:
     alpha: float = ALPHA
     a1: float = A1
     a2: float = A2
+    objective: str = "photometric"
+
+    def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
 
 
 def warmup_step(net: torch.nn.Module, optimizer: torch.optim.Optimizer, cur: Tensor, nxt: Tensor,
@@ -66,17 +81,24 @@ def warmup_step(net: torch.nn.Module, optimizer: torch.optim.Optimizer, cur: Ten
 
 def pretrain_flownet(net: torch.nn.Module, batches: Callable[[int], Iterable[Batch]], config: PretrainConfig,
                      device: torch.device, log: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
-    """Train ``net`` (already on ``device``) in place; returns one metrics row per step (``METRICS``)."""
+    """Train ``net`` (already on ``device``) in place; returns one metrics row per step
+    (``jdof_pipe.flow.objectives.metrics`` of the objective). ``distill`` batches are ``(cur, next, target flow)``."""
     optimizer = torch.optim.Adam(net.parameters(), lr=config.lr)
     net.train()
     rows: list[dict[str, Any]] = []
     samples = 0
     for epoch in range(config.epochs):
-        for cur, nxt in batches(epoch):
+        for batch in batches(epoch):
             if config.max_steps is not None and len(rows) >= config.max_steps:
                 break
-            terms = warmup_step(net, optimizer, cur.to(device, non_blocking=True), nxt.to(device, non_blocking=True),
-                                config, mask_occlusions=len(rows) >= config.occlusion_from)
+            cur, nxt = (t.to(device, non_blocking=True) for t in batch[:2])
+            if config.objective == "distill":
+                if len(batch) < 3:
+                    raise ValueError("the distill objective needs (cur, next, target flow) batches")
+                terms = distill_step(net, optimizer, cur, nxt, batch[2].to(device, non_blocking=True))
+            else:
+                terms = warmup_step(net, optimizer, cur, nxt, config,
+                                    mask_occlusions=len(rows) >= config.occlusion_from)
             samples += int(cur.shape[0])
             rows.append({"epoch": epoch, "step": len(rows), "samples": samples, **terms})
             if log is not None:
@@ -88,14 +110,20 @@ def pretrain_flownet(net: torch.nn.Module, batches: Callable[[int], Iterable[Bat
 
 
 def _pair_collate(samples: Sequence[dict[str, Any]]) -> Batch:
-    return torch.stack([s["cur"] for s in samples]), torch.stack([s["next"] for s in samples])
+    pair = torch.stack([s["cur"] for s in samples]), torch.stack([s["next"] for s in samples])
+    if "flow" not in samples[0]:
+        return pair
+    return (*pair, torch.stack([s["flow"] for s in samples]).permute(0, 3, 1, 2))  # (B, H, W, 2) -> (B, 2, H, W)
 
 
 def shard_pairs(shards: Sequence[str], counts: Sequence[int], batch_size: int, seed: int, epoch: int,
-                workers: int = 0) -> Iterator[Batch]:
+                workers: int = 0, flow: Mapping[str, tuple[str, str]] | None = None) -> Iterator[Batch]:
     """Epoch ``epoch`` of the shards as ``(cur, next)`` uint8 ``(B, 3, H, W)`` batches in the
-    stream's seeded order (``TripletStream``, this process's rank)."""
-    from jdof_pipe.data.stream import TripletStream
+    stream's seeded order (``TripletStream``, this process's rank). flow: a ``{sample key: (npz,
+    array)}`` lookup of a ``flow`` entry (``jdof_pipe.data.stream.npz_lookup``); when given, each
+    batch also carries that flow, ``(B, 2, H, W)`` float16 px (a missing key is a UserError)."""
+    from jdof_pipe.data.stream import TripletStream, join_npz
 
-    stream = TripletStream(shards, counts, seed=seed, epoch=epoch, batch_size=batch_size)
+    steps = [partial(join_npz, lookup=flow, field="flow", dtype="float16", trailing=(2,))] if flow else []
+    stream = TripletStream(shards, counts, seed=seed, epoch=epoch, batch_size=batch_size, steps=steps)
     yield from DataLoader(stream, batch_size=batch_size, num_workers=workers, collate_fn=_pair_collate)

@@ -1,4 +1,4 @@
-"""``init_checkpoint``: start a fresh training run from another run's network weights.
+"""``init_checkpoint`` / ``flownet_init``: start a fresh training run from stored network weights.
 
 E.g. Cityscapes pretraining -> KITTI fine-tuning (the paper's "K+CS" row). The file is a ``kind:
 train`` checkpoint (a ``train`` entry's ``checkpoint.pt``, or a ``work/last.pt``); only the three
@@ -6,6 +6,11 @@ networks' weights are taken, never the optimisers, schedulers, RNG or counters. 
 ``${VAR}`` and is relative to the manifest's folder; the file's sha256 enters the cache key (the
 stage's ``key_extra``), not its path. Importing this module does not import torch (the key is
 computed whenever a manifest is resolved).
+
+``flownet_init: pretrain`` starts only the FlowNet from the ``flow-pretrain`` stage's checkpoint
+(an input entry, so its key is in the train entry's key): e.g. a FlowNet distilled from DIS, so
+that the FlowNet's L_flow target (the synthesised flow, which grows as depth and pose learn) does
+not start far above what a near-zero FlowNet can follow in a short run.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 PARAM = "init_checkpoint"
 NETS = ("depth", "pose", "flow")
+FLOWNET_INITS = ("random", "pretrain")
 
 
 def init_path(value: str, manifest: Manifest) -> Path:
@@ -63,3 +69,18 @@ def load_init_weights(nets: JointNets, path: Path, expect_sha256: str | None = N
             detail = (lines[1] if len(lines) > 1 else lines[0] if lines else type(exc).__name__)[:240]
             raise UserError(f"{path}: {PARAM} {n} weights do not fit stages.train.params.models "
                             f"({detail})") from None
+
+
+def load_init_flownet(nets: JointNets, path: Path) -> None:
+    """Copy the FlowNet of the ``kind: flownet`` (or ``train``) checkpoint ``path`` into ``nets.flow``;
+    a FlowNet of other widths than ``stages.train.params.models`` is a UserError naming both."""
+    from jdof_pipe.checkpoint import load_flownet
+
+    net = load_flownet(path)
+    try:
+        nets.flow.load_state_dict(net.state_dict())
+    except RuntimeError as exc:
+        lines = [x.strip() for x in str(exc).splitlines() if x.strip()]
+        detail = (lines[1] if len(lines) > 1 else lines[0] if lines else type(exc).__name__)[:240]
+        raise UserError(f"{path}: flownet_init: pretrain: the flow-pretrain FlowNet does not fit "
+                        f"stages.train.params.models (make both stages' models the same; {detail})") from None

@@ -22,7 +22,7 @@ from jdof_pipe.train.checkpointing import WORK_NAME, load_work, restore, save_wo
 from jdof_pipe.train.config import TrainConfig
 from jdof_pipe.train.ddp import DistEnv, barrier, gather_objects, init_distributed, place, shutdown, wrap
 from jdof_pipe.train.epoch import Trainer, run_epoch
-from jdof_pipe.train.init_weights import init_path, load_init_weights
+from jdof_pipe.train.init_weights import init_path, load_init_flownet, load_init_weights
 from jdof_pipe.train.malloc import keep_freed_memory
 from jdof_pipe.train.metrics_log import MetricsLog
 from jdof_pipe.train.optim import build_optimizers, step_schedulers
@@ -51,10 +51,13 @@ def train(ctx: Context, writer: PartWriter) -> dict[str, Any] | None:
 
 
 def _init_weights(ctx: Context, nets: JointNets) -> None:
-    """``init_checkpoint`` (a fresh run only): the file the entry's key hashed."""
+    """``init_checkpoint`` (a fresh run only): the file the entry's key hashed; ``flownet_init:
+    pretrain``: the FlowNet of the ``flow-pretrain`` input entry."""
     if ctx.params.get("init_checkpoint"):
         expect = (ctx.entry.meta() or {}).get("extra", {}).get("init_checkpoint_sha256")
         load_init_weights(nets, init_path(ctx.params["init_checkpoint"], ctx.manifest), expect)
+    if ctx.params.get("flownet_init") == "pretrain":
+        load_init_flownet(nets, ctx.inputs["flownet"].file("flownet.pt"))
 
 
 def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
