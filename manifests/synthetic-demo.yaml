@@ -43,10 +43,12 @@ stages:
     # largest dynamic region per sample (the tuned DIS masks have ~5.6 regions per sample, mostly
     # small; with all of them depth did not learn in 30 steps, with one it does, ~3.6 s per step of 4
     # on 2 cores), and flow_target initial (L_flow against the cached DIS flow: the untrained FlowNet
-    # outputs ~no motion; with DIS the PoseNet's translation points forward within 10 steps).
+    # outputs ~no motion; with DIS the PoseNet's translation points forward within 10 steps). Two cold
+    # starts: flownet_init pretrain (the FlowNet distilled from DIS above) and depth_hold_steps 10 (the
+    # DepthNet waits while the pose aligns; without it seed offset 2's depth ran to its maximum).
     params: {method: paper, models: demo, epochs: 4, max_steps_per_epoch: 10, batch_size: 4, lr_depth: 0.001,
              lr_pose: 0.001, lr_flow: 0.001, refresh_every: 2, num_workers: 1, checkpoint_every: 0,
-             max_regions: 1, flow_target: initial, flownet_init: pretrain}
+             max_regions: 1, flow_target: initial, flownet_init: pretrain, depth_hold_steps: 10}
     resources: {cpus: 2, gpus: 0, mem: 8G, time: "01:00:00"}
   export-gt:
     params: {protocol: benchmark, dataset: synthetic, split: demo/test_files.txt}   # dense exact GT

@@ -57,6 +57,10 @@ PARAMS = {
                          "initial (the flow stage's entry for the whole run; masks still refresh). cached "
                          "and initial break the cold start where an untrained FlowNet pulls depth and pose "
                          "to zero motion", choices=("flownet", "cached", "initial")),
+    "depth_hold_steps": Param(0, int, "the first N optimiser steps train PoseNet and FlowNet only; the DepthNet "
+                              "keeps its initial weights while the pose aligns with the L_flow target (0 = the "
+                              "paper). Stops an untrained PoseNet's wrong-way translation from driving depth to "
+                              "its maximum, where the disparity sigmoid saturates", minimum=0),
     "max_regions": Param(None, (int, type(None)), "paper method: at most this many dynamic regions per "
                          "sample, the largest (smaller ones join the primary region 0); each region costs one "
                          "more masked pass (null = all, the paper)", minimum=0),

@@ -238,3 +238,22 @@ def test_max_regions_merges_the_smaller_regions_into_the_primary_one() -> None:
                               cfg.loss_config())
     assert torch.allclose(obj.depth_pose, ref.depth_pose) and torch.allclose(obj.flow, ref.flow)
     assert config().max_regions is None
+
+
+def test_depth_hold_steps_skip_only_the_depthnets_first_steps() -> None:
+    batch = make_batch()
+    cfg = config(depth_hold_steps=2)
+    nets = nets_for(cfg)
+    optims, _ = build_optimizers(nets, cfg)
+
+    def snapshot() -> dict[str, list[torch.Tensor]]:
+        return {n: [p.detach().clone() for p in getattr(nets, n).parameters()] for n in ("depth", "pose", "flow")}
+
+    for step, held in ((0, True), (1, True), (2, False)):
+        before = snapshot()
+        train_step(plain(nets), optims, batch, cfg, step=step)
+        for n, old in before.items():
+            same = all(torch.equal(a, b) for a, b in zip(old, getattr(nets, n).parameters()))
+            assert same == (held and n == "depth"), (step, n)
+    assert optims["depth"].state[next(iter(nets.depth.parameters()))]["step"] == 1  # Adam saw one step
+    assert [config().holds_depth(0), cfg.holds_depth(1), cfg.holds_depth(2)] == [False, True, False]

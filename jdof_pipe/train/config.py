@@ -43,6 +43,7 @@ class TrainConfig:
     flow_target: str = "flownet"
     max_regions: int | None = None
     probe_samples: int = 0
+    depth_hold_steps: int = 0
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], where: str = "stages.train.params") -> TrainConfig:
@@ -71,6 +72,7 @@ class TrainConfig:
             flow_target=flow_target,
             max_regions=None if params.get("max_regions") is None else int(params["max_regions"]),
             probe_samples=int(params.get("probe_samples", 0)),
+            depth_hold_steps=int(params.get("depth_hold_steps", 0)),
         )
 
     @property
@@ -88,6 +90,16 @@ class TrainConfig:
     def refreshes_at(self, epoch: int) -> bool:
         """Whether the masks are refreshed before ``epoch`` starts (never before epoch 0)."""
         return self.uses_masks and self.refresh_every > 0 and epoch > 0 and epoch % self.refresh_every == 0
+
+    def holds_depth(self, step: int) -> bool:
+        """Whether the DepthNet's optimiser skips the step after ``step`` steps of the run: the first
+        ``depth_hold_steps`` steps train PoseNet and FlowNet only (0 = the paper: never). Why: an
+        untrained PoseNet's translation can point the wrong way (seed offset 2 of the demo: mostly
+        vertical); its first step then shrinks it ~7x, and at the untrained ~0.2 m depth the
+        photometric loss drives depth to its maximum within 8 steps, where the disparity sigmoid
+        saturates and no gradient comes back. Held, the DepthNet keeps its depth while the pose
+        aligns with the L_flow target (e.g. DIS)."""
+        return step < self.depth_hold_steps
 
     def flow_weight_at(self, epoch: float) -> float:
         """lambda at fractional ``epoch`` (epoch index + fraction of its steps done): ramps linearly

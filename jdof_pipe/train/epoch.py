@@ -60,7 +60,8 @@ def run_epoch(tr: Trainer, batches: Iterable[dict], total_steps: int, num_sample
                 break
             batch = to_device(raw, env.device, env.channels_last)
             t1 = time.perf_counter()
-            terms = train_step(tr.nets, tr.optims, batch, cfg, autocast(env), st.epoch + k / max(1, total_steps))
+            terms = train_step(tr.nets, tr.optims, batch, cfg, autocast(env), st.epoch + k / max(1, total_steps),
+                               step=st.step)
             t2 = time.perf_counter()
             st.step += 1
             st.consumed = min(num_samples, (k + 1) * cfg.batch_size)

@@ -77,15 +77,19 @@ def objectives(nets: TrainNets, batch: Batch, cfg: TrainConfig, autocast: Contex
 
 
 def train_step(nets: TrainNets, optims: dict[str, torch.optim.Optimizer], batch: Batch, cfg: TrainConfig,
-               autocast: ContextManager | None = None, epoch: float | None = None) -> dict[str, float]:
+               autocast: ContextManager | None = None, epoch: float | None = None,
+               step: int = 0) -> dict[str, float]:
     """Forward, ``(depth_pose + flow).backward()`` (each objective reaches only its own networks),
-    then every optimiser steps. Returns the loss terms, ``total`` and ``regions_per_sample``
-    (k + 1 averaged over the batch). ``epoch``: fractional training progress for lambda's warm-up."""
+    then every optimiser steps (not the DepthNet's while ``cfg.holds_depth(step)``; ``step``: the
+    run's optimiser steps before this one). Returns the loss terms, ``total`` and
+    ``regions_per_sample`` (k + 1 averaged over the batch). ``epoch``: fractional training progress
+    for lambda's warm-up."""
     obj, n = objectives(nets, batch, cfg, autocast, epoch)
     zero_grad(optims)
     total = obj.depth_pose + obj.flow
     total.backward()
-    step_all(optims)
+    held = cfg.holds_depth(step)
+    step_all({k: o for k, o in optims.items() if not (held and k == "depth")})
     lam = cfg.flow_weight if epoch is None else cfg.flow_weight_at(epoch)
     return {**obj.terms, "total": float(total.detach()), "regions_per_sample": n / batch.size,
             "flow_weight": lam}
