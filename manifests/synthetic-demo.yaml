@@ -1,6 +1,6 @@
 # The demo: a synthetic KITTI-format world with exact ground truth, run end to end on a CPU in a few
 # minutes: synth -> shard -> flow (DIS) -> segment, flow-pretrain (FlowNet distilled from DIS) ->
-# train (one mask refresh) -> export-gt ->
+# train (no mask refresh: see the train comment) -> export-gt ->
 # evaluate-depth / evaluate-flow (with the untrained nets and DIS side by side) -> report.
 #   make demo      (= jdof-pipe run all -m manifests/synthetic-demo.yaml && jdof-pipe results -m ...)
 name: synthetic-demo
@@ -38,16 +38,20 @@ stages:
              device: cpu}
     resources: {cpus: 2, gpus: 0, mem: 4G, time: "00:20:00"}
   train:
-    # the paper's method at demo widths; 4 epochs of at most 10 steps with one mask refresh (after
-    # epoch 2). Two CPU-demo settings (issue 6, benchmarks/depth_oracle.py): max_regions 1 keeps the
-    # largest dynamic region per sample (the tuned DIS masks have ~5.6 regions per sample, mostly
-    # small; with all of them depth did not learn in 30 steps, with one it does, ~3.6 s per step of 4
-    # on 2 cores), and flow_target initial (L_flow against the cached DIS flow: the untrained FlowNet
-    # outputs ~no motion; with DIS the PoseNet's translation points forward within 10 steps). Two cold
-    # starts: flownet_init pretrain (the FlowNet distilled from DIS above) and depth_hold_steps 10 (the
-    # DepthNet waits while the pose aligns; without it seed offset 2's depth ran to its maximum).
+    # the paper's method at demo widths; 4 epochs of at most 10 steps. Two CPU-demo settings (issue 6,
+    # benchmarks/depth_oracle.py): max_regions 1 keeps the largest dynamic region per sample (the
+    # tuned DIS masks have ~5.6 regions per sample, mostly small; with all of them depth did not learn
+    # in 30 steps, with one it does, ~3.6 s per step of 4 on 2 cores), and flow_target initial (L_flow
+    # against the cached DIS flow: the untrained FlowNet outputs ~no motion; with DIS the PoseNet's
+    # translation points forward within 10 steps). Two cold starts: flownet_init pretrain (the
+    # FlowNet distilled from DIS above) and depth_hold_steps 10 (the DepthNet waits while the pose
+    # aligns; without it seed offset 2's depth ran to its maximum).
+    # refresh_every 0: after 300 distill steps and 20 joint ones the FlowNet's flow is too smooth to
+    # segment, so a refresh after epoch 2 left 0 dynamic regions in 70 samples (DIS masks: 369) and
+    # made depth worse (seed offset 2: AbsRel 0.540 against 0.435 without it). Refresh itself runs in
+    # the tests (tests/test_train_stage.py, tests/test_demo_e2e.py: refresh_every 1).
     params: {method: paper, models: demo, epochs: 4, max_steps_per_epoch: 10, batch_size: 4, lr_depth: 0.001,
-             lr_pose: 0.001, lr_flow: 0.001, refresh_every: 2, num_workers: 1, checkpoint_every: 0,
+             lr_pose: 0.001, lr_flow: 0.001, refresh_every: 0, num_workers: 1, checkpoint_every: 0,
              max_regions: 1, flow_target: initial, flownet_init: pretrain, depth_hold_steps: 10}
     resources: {cpus: 2, gpus: 0, mem: 8G, time: "01:00:00"}
   export-gt:
