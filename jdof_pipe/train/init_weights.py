@@ -65,10 +65,14 @@ def load_init_weights(nets: JointNets, path: Path, expect_sha256: str | None = N
         try:
             getattr(nets, n).load_state_dict(models[n])
         except RuntimeError as exc:
-            lines = [x.strip() for x in str(exc).splitlines() if x.strip()]
-            detail = (lines[1] if len(lines) > 1 else lines[0] if lines else type(exc).__name__)[:240]
             raise UserError(f"{path}: {PARAM} {n} weights do not fit stages.train.params.models "
-                            f"({detail})") from None
+                            f"({_mismatch(exc)})") from None
+
+
+def _mismatch(exc: RuntimeError) -> str:
+    """The telling line of a ``load_state_dict`` error (its first size mismatch or missing key)."""
+    lines = [x.strip() for x in str(exc).splitlines() if x.strip()]
+    return (lines[1] if len(lines) > 1 else lines[0] if lines else type(exc).__name__)[:240]
 
 
 def load_init_flownet(nets: JointNets, path: Path) -> None:
@@ -80,7 +84,5 @@ def load_init_flownet(nets: JointNets, path: Path) -> None:
     try:
         nets.flow.load_state_dict(net.state_dict())
     except RuntimeError as exc:
-        lines = [x.strip() for x in str(exc).splitlines() if x.strip()]
-        detail = (lines[1] if len(lines) > 1 else lines[0] if lines else type(exc).__name__)[:240]
         raise UserError(f"{path}: flownet_init: pretrain: the flow-pretrain FlowNet does not fit "
-                        f"stages.train.params.models (make both stages' models the same; {detail})") from None
+                        f"stages.train.params.models (make both stages' models the same; {_mismatch(exc)})") from None
