@@ -31,6 +31,7 @@ def test_run_all_then_results(tmp_path: Path) -> None:
                          capture_output=True, text=True, timeout=120).stdout
     assert "AbsRel" in out and "untrained" in out and "Fl-all" in out and "report: " in out
     assert "Training losses" in out and "lower after training" in out
+    assert "masks, epoch 0: segment " in out and "masks, epoch 1: segment " in out  # refresh_every 1
     report = Path(out.split("report: ")[1].strip())
     assert report.is_file() and report.stat().st_size > 10_000
     again = subprocess.run(cli + ["run", "all", "-m", str(m), "--cache-root", str(tmp_path / "c")],

@@ -1,8 +1,14 @@
-"""`jdof-pipe results`: the training-loss table (epoch means and the loss probe) from a train summary."""
+"""`jdof-pipe results`: the training-loss table (epoch means and the loss probe) from a train summary,
+and the dynamic regions of each mask entry the run trained on."""
 
 from __future__ import annotations
 
-from jdof_pipe.cli.results_cmd import train_lines
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from jdof_pipe.cli.results_cmd import mask_lines, train_lines
 
 SUMMARY = {
     "first_epoch": {"ph": 0.8, "flow_dp": 7.0, "flow_net": 3.9, "smooth": 0.0, "total": 5.5},
@@ -47,3 +53,16 @@ def test_report_training_section_shows_the_probe(tmp_path) -> None:
     final = cells.index("final nets")
     assert cells[final + 1:final + 5] == ["0.9000", "4.0000", "4.5000", "5.0000"]  # ph, flow_dp, flow_net, total
     assert "same 8 samples" in html and "abc" in html
+
+
+def test_mask_lines_count_each_mask_entrys_dynamic_regions(tmp_path: Path) -> None:
+    seg = tmp_path / "segment" / "first"
+    seg.mkdir(parents=True)
+    # sample s0: static + 2 dynamic regions; s1: static + 1; s2: static only -> 3 dynamic in 3 samples
+    pq.write_table(pa.table({"key": ["s0", "s0", "s0", "s1", "s1", "s2"], "region": [0, 1, 2, 0, 1, 0],
+                             "area": [90, 6, 4, 95, 5, 100], "fraction": [0.9, 0.06, 0.04, 0.95, 0.05, 1.0]}),
+                   seg / "regions.parquet")
+    lines = mask_lines(tmp_path, {"2": "refreshed", "0": "first", "1": "first", "3": "refreshed"})
+    assert lines == ["masks, epochs 0-1: segment first (3 dynamic regions in 3 samples)",
+                     "masks, epochs 2-3: segment refreshed (regions.parquet not in the cache)"]
+    assert mask_lines(tmp_path, {"0": "first", "1": "other", "2": "first"})[2].startswith("masks, epoch 2: segment first")

@@ -62,6 +62,33 @@ def train_lines(summary: dict[str, Any]) -> list[str]:
     return lines
 
 
+def mask_lines(cache_root: Path, mask_entries: dict[str, str]) -> list[str]:
+    """One line per run of epochs that trained on the same mask entry (``summary.json``
+    ``mask_entries``: ``{epoch: segment key}``): its dynamic regions and samples from the entry's
+    ``regions.parquet``. A refresh whose masks hold no dynamic region shows as 0: the method then
+    trains every sample as one static region."""
+    from jdof_pipe.errors import UserError
+    from jdof_pipe.parquetio import read_table
+    from jdof_pipe.regions_query import per_sample
+
+    runs: list[tuple[int, int, str]] = []
+    for epoch, key in sorted(((int(e), k) for e, k in mask_entries.items())):
+        if runs and runs[-1][2] == key and runs[-1][1] == epoch - 1:
+            runs[-1] = (runs[-1][0], epoch, key)
+        else:
+            runs.append((epoch, epoch, key))
+    lines = []
+    for first, last, key in runs:
+        epochs = f"epoch {first}" if first == last else f"epochs {first}-{last}"
+        try:
+            samples = per_sample(read_table(Path(cache_root) / "segment" / key / "regions.parquet"))
+            counts = f"{sum(samples['dynamic'].to_pylist())} dynamic regions in {samples.num_rows} samples"
+        except UserError:
+            counts = "regions.parquet not in the cache"
+        lines.append(f"masks, {epochs}: segment {key} ({counts})")
+    return lines
+
+
 @click.command("results")
 @manifest_option
 @cache_root_option
@@ -77,7 +104,7 @@ def results(manifest_path: Path, cache_root: Path | None) -> None:
     if train is not None and train.entry.is_complete() and train.entry.file("summary.json").is_file():
         summary = json.loads(train.entry.file("summary.json").read_text())
         click.echo(f"\nTraining losses (train {train.entry.key}, {summary.get('steps', '?')} steps):")
-        for line in train_lines(summary):
+        for line in train_lines(summary) + mask_lines(manifest.cache_root, summary.get("mask_entries") or {}):
             click.echo("  " + line)
         shown = True
     for stage, title, fn in (("evaluate-depth", "Depth", depth_lines), ("evaluate-flow", "Optical flow", flow_lines)):
