@@ -25,7 +25,7 @@ from jdof_pipe.errors import UserError
 from jdof_pipe.flow.checkpoint import CheckpointFlow
 from jdof_pipe.flow.occlusion import fb_occlusion
 from jdof_pipe.flow.distill import distill_step
-from jdof_pipe.flow.objectives import METRICS, metrics
+from jdof_pipe.flow.objectives import metrics
 from jdof_pipe.flow.pretrain import PretrainConfig, pretrain_flownet
 from jdof_pipe.flow.pretrain_loss import warmup_loss
 from jdof_pipe.manifest import load_manifest
@@ -164,7 +164,7 @@ def test_stage_end_to_end_reproducible_and_read_by_flow_stage(tiny_kitti: Path) 
     ckpt = entry.file("flownet.pt")
     with open(entry.file("metrics.csv"), newline="") as f:
         rows = list(csv.DictReader(f))
-    assert list(rows[0]) == list(METRICS) and [int(r["step"]) for r in rows] == [0, 1, 2]
+    assert list(rows[0]) == list(metrics("photometric")) and [int(r["step"]) for r in rows] == [0, 1, 2]
     assert [int(r["epoch"]) for r in rows] == [0, 0, 1]  # 4 triplets, 2 per step
     summary = json.loads(entry.file("summary.json").read_text())
     assert (summary["steps"], summary["samples"], summary["seed"]) == (3, 6, 7)

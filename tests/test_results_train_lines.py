@@ -3,10 +3,8 @@ and the dynamic regions of each mask entry the run trained on."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
-
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from jdof_pipe.cli.results_cmd import mask_lines, train_lines
 
@@ -58,11 +56,10 @@ def test_report_training_section_shows_the_probe(tmp_path) -> None:
 def test_mask_lines_count_each_mask_entrys_dynamic_regions(tmp_path: Path) -> None:
     seg = tmp_path / "segment" / "first"
     seg.mkdir(parents=True)
-    # sample s0: static + 2 dynamic regions; s1: static + 1; s2: static only -> 3 dynamic in 3 samples
-    pq.write_table(pa.table({"key": ["s0", "s0", "s0", "s1", "s1", "s2"], "region": [0, 1, 2, 0, 1, 0],
-                             "area": [90, 6, 4, 95, 5, 100], "fraction": [0.9, 0.06, 0.04, 0.95, 0.05, 1.0]}),
-                   seg / "regions.parquet")
+    # as the segment stage writes it: s0 static + 2 dynamic regions, s1 static + 1, s2 static only
+    (seg / "summary.json").write_text(json.dumps({"samples": 3, "regions": 6, "samples_with_dynamic_regions": 2,
+                                                  "mean_dynamic_regions": 1.0, "mode": "paper"}))
     lines = mask_lines(tmp_path, {"2": "refreshed", "0": "first", "1": "first", "3": "refreshed"})
     assert lines == ["masks, epochs 0-1: segment first (3 dynamic regions in 3 samples)",
-                     "masks, epochs 2-3: segment refreshed (regions.parquet not in the cache)"]
+                     "masks, epochs 2-3: segment refreshed (its summary.json is not in the cache)"]
     assert mask_lines(tmp_path, {"0": "first", "1": "other", "2": "first"})[2].startswith("masks, epoch 2: segment first")

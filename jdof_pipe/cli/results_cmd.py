@@ -64,13 +64,10 @@ def train_lines(summary: dict[str, Any]) -> list[str]:
 
 def mask_lines(cache_root: Path, mask_entries: dict[str, str]) -> list[str]:
     """One line per run of epochs that trained on the same mask entry (``summary.json``
-    ``mask_entries``: ``{epoch: segment key}``): its dynamic regions and samples from the entry's
-    ``regions.parquet``. A refresh whose masks hold no dynamic region shows as 0: the method then
-    trains every sample as one static region."""
-    from jdof_pipe.errors import UserError
-    from jdof_pipe.parquetio import read_table
-    from jdof_pipe.regions_query import per_sample
-
+    ``mask_entries``: ``{epoch: segment key}``): its dynamic regions and samples, from the segment
+    entry's own ``summary.json`` (every sample has one primary region, so dynamic = regions -
+    samples). A refresh whose masks hold no dynamic region shows as 0: the method then trains every
+    sample as one static region."""
     runs: list[tuple[int, int, str]] = []
     for epoch, key in sorted(((int(e), k) for e, k in mask_entries.items())):
         if runs and runs[-1][2] == key and runs[-1][1] == epoch - 1:
@@ -81,10 +78,10 @@ def mask_lines(cache_root: Path, mask_entries: dict[str, str]) -> list[str]:
     for first, last, key in runs:
         epochs = f"epoch {first}" if first == last else f"epochs {first}-{last}"
         try:
-            samples = per_sample(read_table(Path(cache_root) / "segment" / key / "regions.parquet"))
-            counts = f"{sum(samples['dynamic'].to_pylist())} dynamic regions in {samples.num_rows} samples"
-        except UserError:
-            counts = "regions.parquet not in the cache"
+            seg = json.loads((Path(cache_root) / "segment" / key / "summary.json").read_text())
+            counts = f"{seg['regions'] - seg['samples']} dynamic regions in {seg['samples']} samples"
+        except (OSError, ValueError, KeyError, TypeError):
+            counts = "its summary.json is not in the cache"
         lines.append(f"masks, {epochs}: segment {key} ({counts})")
     return lines
 

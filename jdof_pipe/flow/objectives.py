@@ -14,6 +14,3 @@ TERMS = {"photometric": ("loss", "photometric", "smoothness", "occluded"),
 def metrics(objective: str) -> tuple[str, ...]:
     """The metrics columns of one step for ``objective``."""
     return ("epoch", "step", "samples", *TERMS[objective], "mean_u", "mean_v")
-
-
-METRICS = metrics("photometric")
