@@ -21,13 +21,19 @@ in every mode (paper, residual, hybrid), and prints per row:
 * ``static kept``: the fraction of static pixels (not a moving car) labelled 0, mean over frames,
   and the share of frames where it is >= 0.9.
 
-``--kinds`` adds the qualifying cars' mean IoU per car kind (oncoming, lead, crossing).
+``--kinds`` adds the qualifying cars' mean IoU per car kind (oncoming, lead, crossing);
+``--by-motion`` a second table: the qualifying cars' mean IoU per bucket of independent motion
+(:data:`MOTION_BUCKETS` px), which separates a flow method's accuracy from the scene's difficulty.
+``--size WxH`` renders the world at another size (e.g. the paper's ``1216x352``; the minimum
+area, the mean-filter kernels and the outline gap scale with it, ``jdof_pipe.segmentation.scale``)
+and ``--drives N`` renders fewer drives (a quicker run at a large size).
 ``--dis OPTION=VALUE`` (repeatable) overrides one more DIS setting (names: ``jdof_pipe.flow.dis.OPTIONS``,
 e.g. ``--dis finest_scale=0``); ``--seed-offset N`` scores another world of the same manifest (the
 synth stage's ``seed_offset``): the demo's DIS settings were chosen on ``--seed-offset 1``.
 
     python benchmarks/segment_iou.py [-m manifests/synthetic-demo.yaml] [--cache-root DIR] [--kinds]
-                                     [--dis OPTION=VALUE ...] [--seed-offset N]
+                                     [--dis OPTION=VALUE ...] [--seed-offset N] [--by-motion]
+                                     [--size WxH] [--drives N]
 """
 
 from __future__ import annotations
@@ -49,9 +55,10 @@ from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
 from jdof_pipe.segmentation.evaluate import MIN_MOTION_PX
 from jdof_pipe.segmentation.synth_frames import SynthFrame
-from jdof_pipe.segmentation.synth_score import score_world
+from jdof_pipe.segmentation.synth_score import Tally, score_world
 
 KINDS = ("oncoming", "lead", "crossing")
+MOTION_BUCKETS = (2.0, 4.0, 10.0)  # lower edges (px); the last bucket is open
 
 
 def dis_source(preset: str, options: dict[str, Any]) -> Callable[[SynthFrame], np.ndarray]:
@@ -75,6 +82,25 @@ def parse_option(text: str) -> tuple[str, Any]:
     return name, yaml.safe_load(value)
 
 
+def parse_size(text: str) -> tuple[int, int]:
+    """``"1216x352"`` -> ``(1216, 352)`` (width, height, each at least 16 px)."""
+    w, x, h = text.lower().partition("x")
+    if not (x and w.isdigit() and h.isdigit() and min(int(w), int(h)) >= 16):
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT (at least 16x16), got {text!r}")
+    return int(w), int(h)
+
+
+def motion_buckets(tally: Tally) -> list[str]:
+    """``mean IoU/count`` of the qualifying cars per :data:`MOTION_BUCKETS` bucket of independent motion."""
+    cars = [c for _, c in tally.cars if c.qualifies]
+    edges = (*MOTION_BUCKETS, float("inf"))
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        v = [c.iou for c in cars if lo <= c.motion < hi]
+        out.append(f"{np.mean(v):.2f}/{len(v)}" if v else "-")
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-m", "--manifest", default="manifests/synthetic-demo.yaml")
@@ -85,12 +111,21 @@ def main() -> None:
                     help="override one DIS setting on top of the manifest's")
     ap.add_argument("--seed-offset", type=int, default=None, help="score the world with this synth seed_offset")
     ap.add_argument("--kinds", action="store_true", help="also print the mean IoU per car kind")
+    ap.add_argument("--by-motion", action="store_true",
+                    help="also print the mean IoU per bucket of the cars' independent motion")
+    ap.add_argument("--size", type=parse_size, default=None, metavar="WxH",
+                    help="render the world at this size (default: the manifest's synth width x height)")
+    ap.add_argument("--drives", type=int, default=None, help="render this many drives (default: the manifest's)")
     args = ap.parse_args()
     cv2.setNumThreads(1)
     reg = Registry.from_entry_points()
     man = load_manifest(args.manifest, reg, args.cache_root)
     if args.seed_offset is not None:
         man.stage_params.setdefault("synth", {})["seed_offset"] = args.seed_offset
+    if args.size is not None:
+        man.stage_params.setdefault("synth", {}).update(width=args.size[0], height=args.size[1])
+    if args.drives is not None:
+        man.stage_params.setdefault("synth", {})["drives"] = args.drives
     run(man, reg, ["synth"], echo=lambda _: None)
     root = resolve(man, reg, ["synth"])["synth"].entry.path
     seg = man.stage_params.get("segment", {})
@@ -126,6 +161,13 @@ def main() -> None:
                 v = tally.ious(True, k)
                 line += f" {v.mean():>5.2f}/{len(v):<3}" if v.size else f" {'-':>9}"
         print(line)
+    if args.by_motion:
+        edges = (*MOTION_BUCKETS, float("inf"))
+        names = [f"{lo:g}-{hi:g} px" if hi != float("inf") else f">={lo:g} px" for lo, hi in zip(edges[:-1], edges[1:])]
+        print(f"\nqualifying cars' mean IoU/count by independent motion\n{'flow':<12} {'mode':<9}"
+              + "".join(f" {n:>11}" for n in names))
+        for (source, mode), tally in scores.items():
+            print(f"{source:<12} {mode:<9}" + "".join(f" {v:>11}" for v in motion_buckets(tally)))
 
 
 if __name__ == "__main__":

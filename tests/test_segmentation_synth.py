@@ -114,9 +114,12 @@ def test_demo_dis_settings_find_the_cars_the_preset_misses(scores: dict[tuple[st
 @pytest.mark.xfail(strict=True, reason=(
     "issue 5 acceptance not met on DIS: with the demo's DIS settings the mean IoU is ~0.38 (demo "
     "world; bare medium ~0.10), exact GT ~0.69. What is left are DIS errors of 1.5-3+ px along the "
-    "cars' outlines (smearing, occlusions) and on fast near cars, which open the outlines; even exact "
-    "flow on every pixel visible in both frames, occluded pixels filled in, reaches only ~0.63, so "
-    "0.6 needs a practically exact two-frame flow (benchmarks/segment_iou.py)"))
+    "cars' outlines (smearing, occlusions) and on fast near cars, which open the outlines: by the cars' "
+    "independent motion DIS scores 0.00 / 0.40 / 0.58 at 2-4 / 4-10 / >=10 px (exact GT 0.21 / 0.85 / "
+    "0.84); even exact flow on every pixel visible in both frames, occluded pixels filled in, reaches "
+    "only ~0.63, and the same world rendered at the paper's 1216x352 reaches 0.40 (paper) / 0.55 "
+    "(hybrid, static kept 0.897), so 0.6 needs a practically exact two-frame flow "
+    "(benchmarks/segment_iou.py --by-motion [--size 1216x352 --drives 3])"))
 def test_dis_flow_finds_the_moving_cars(scores: dict[tuple[str, str], Tally]) -> None:
     s = scores[("dis", "configured")].summary()
     assert s["mean_iou"] >= 0.6, s
