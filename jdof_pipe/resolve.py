@@ -46,6 +46,13 @@ def resolve_resources(stage: Stage, manifest: Manifest) -> Resources:
     return Resources(**{**base.__dict__, **given})
 
 
+def key_extra(stage: Stage, params: dict[str, Any], manifest: Manifest) -> dict[str, Any]:
+    """What besides params and inputs enters ``stage``'s key: its own ``key_extra`` and, for a
+    ``seeded`` stage, the manifest seed."""
+    extra = stage.key_extra(params, manifest) if stage.key_extra else {}
+    return {**extra, "seed": manifest.seed} if stage.seeded else extra
+
+
 def resolve(manifest: Manifest, registry: Registry, targets: list[str] | None = None) -> dict[str, Node]:
     """``{stage name: Node}`` in topological order for ``targets`` (default: the manifest's stages)."""
     wanted = list(targets) if targets else manifest.stages
@@ -65,7 +72,7 @@ def resolve(manifest: Manifest, registry: Registry, targets: list[str] | None = 
         params = resolve_params(stage, manifest)
         inputs = stage.input_roles(params, manifest)
         input_keys = {role: visit(up).key for role, up in inputs.items()}
-        extra = stage.key_extra(params, manifest) if stage.key_extra else {}
+        extra = key_extra(stage, params, manifest)
         key = cache_key(stage.name, stage.version, stage.keyed_params(params), input_keys, extra)
         visiting.pop()
         node = Node(stage, params, inputs, input_keys, extra, key, Entry(manifest.cache_root, name, key),
@@ -89,7 +96,7 @@ def derived_node(manifest: Manifest, registry: Registry, name: str, overrides: d
         raise KeyError(f"stage {name} has no params {sorted(unknown)}")
     roles = {role: e.stage for role, e in inputs.items()}
     input_keys = {role: e.key for role, e in inputs.items()}
-    extra = stage.key_extra(params, manifest) if stage.key_extra else {}
+    extra = key_extra(stage, params, manifest)
     key = cache_key(stage.name, stage.version, stage.keyed_params(params), input_keys, extra)
     return Node(stage, params, roles, input_keys, extra, key, Entry(manifest.cache_root, name, key),
                 resolve_resources(stage, manifest))

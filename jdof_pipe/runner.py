@@ -45,7 +45,10 @@ class StageReport:
 
 
 def make_context(node: Node, inputs: dict[str, Entry], manifest: Manifest) -> Context:
-    return Context(node.stage, node.params, manifest, inputs, node.entry, manifest.seed, manifest.deterministic)
+    """The stage's context. Only a ``seeded`` stage (its key holds the seed) sees the manifest seed;
+    every other stage runs with seed 0, so its output cannot depend on a seed its key lacks."""
+    seed = manifest.seed if node.stage.seeded else 0
+    return Context(node.stage, node.params, manifest, inputs, node.entry, seed, manifest.deterministic)
 
 
 def ddp_rank() -> tuple[int, int]:
@@ -177,7 +180,7 @@ def run_node(node: Node, inputs: dict[str, Entry], manifest: Manifest, *, shard_
                       "sharded": node.stage.sharded})
     from jdof_pipe.determinism import configure
 
-    configure(manifest.deterministic, manifest.seed)
+    configure(ctx.deterministic, ctx.seed)
     entry.sweep_staging()
     results = _build_parts(ctx, todo, workers, pooled)
     report.built = [p for p, s in results.items() if s == "built"]

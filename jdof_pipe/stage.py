@@ -135,7 +135,10 @@ class Stage:
     * ``inputs(params, manifest) -> {role: upstream stage name}`` (or a fixed mapping);
     * ``key_extra(params, manifest) -> dict``: anything outside the cache that the output depends
       on (a dataset root, a split file's sha256), folded into the cache key;
-    * ``validate(params, manifest)``: cross-field checks, raising :class:`UserError`.
+    * ``validate(params, manifest)``: cross-field checks, raising :class:`UserError`;
+    * ``seeded``: the output depends on the manifest's ``seed`` (``Context.seed``: a synthetic
+      world, initial weights, sample order, the untrained reference nets); the seed then enters the
+      cache key, so changing it rebuilds this stage and what depends on it, and nothing else.
     """
 
     name: str
@@ -151,6 +154,7 @@ class Stage:
     validate: Callable[[Mapping[str, Any], "Manifest"], None] | None = None
     resources: Resources = field(default_factory=Resources)
     sharded: bool = True
+    seeded: bool = False
     distributed: bool = False  # True: under torchrun every rank runs run_part; rank 0 commits
 
     def input_roles(self, params: Mapping[str, Any], manifest: "Manifest") -> dict[str, str]:

@@ -137,5 +137,5 @@ STAGE = Stage(
     name="evaluate-depth", version="1", doc="depth metrics of a trained DepthNet on exported GT (Eigen / benchmark)",
     params=PARAMS, outputs=["frames/*.parquet", "frames.parquet", "samples/*.npz", "summary.json"],
     parts=_parts, run_part=_run_part, finalize=_finalize, inputs={"model": "train", "gt": "export-gt"},
-    resources=Resources(cpus=1, mem="4G", time="01:00:00"),
+    resources=Resources(cpus=1, mem="4G", time="01:00:00"), seeded=True,
 )

@@ -156,5 +156,5 @@ STAGE = Stage(
     name="evaluate-flow", version="1", doc="KITTI Flow 2015 EPE / Fl-all (occ, noc, bg, fg) of a trained FlowNet",
     params=PARAMS, outputs=["frames/*.parquet", "frames.parquet", "samples/*.npz", "summary.json"],
     parts=_parts, run_part=_run_part, finalize=_finalize, inputs=_inputs, key_extra=_key_extra,
-    validate=_validate, resources=Resources(cpus=1, mem="4G", time="01:00:00"),
+    validate=_validate, resources=Resources(cpus=1, mem="4G", time="01:00:00"), seeded=True,
 )

@@ -186,6 +186,6 @@ def _summary(history: list[dict[str, Any]], info: dict[str, Any], device: str) -
 STAGE = Stage(
     name="flow-pretrain", version="4", doc=__doc__.splitlines()[0].split(": ", 1)[1],
     params=PARAMS, outputs=["flownet.pt", "metrics.csv", "summary.json"], parts=lambda ctx: [PART],
-    run_part=_run_part, inputs=_inputs, validate=_validate, sharded=False, distributed=True,
+    run_part=_run_part, inputs=_inputs, validate=_validate, sharded=False, distributed=True, seeded=True,
     resources=Resources(cpus=4, gpus=1, mem="16G", time="04:00:00"),
 )

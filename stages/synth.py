@@ -209,4 +209,5 @@ STAGE = Stage(
     finalize=_finalize,
     validate=_validate,
     resources=Resources(cpus=1, mem="2G", time="00:30:00"),
+    seeded=True,
 )

@@ -130,4 +130,5 @@ STAGE = Stage(
     parts=lambda ctx: ["model"], run_part=_run_part, finalize=_finalize, inputs=_inputs, validate=_validate,
     key_extra=_key_extra,
     resources=Resources(cpus=8, gpus=1, mem="32G", time="24:00:00"), sharded=False, distributed=True,
+    seeded=True,
 )

@@ -83,10 +83,12 @@ def test_a_fresh_run_starts_from_the_files_weights_not_its_optimisers(source: Pa
 def test_the_key_hashes_the_files_bytes_not_its_path(source: Path, tmp_path: Path,
                                                      monkeypatch: pytest.MonkeyPatch) -> None:
     folder = source.parents[3]
-    plain = train_node(write_manifest(folder, "plain"))
+    m = write_manifest(folder, "plain")
+    plain, seed = train_node(m), load_manifest(m, REG).seed
     params = {k: v for k, v in plain.params.items() if k != "init_checkpoint"}
-    before = cache_key("train", plain.stage.version, plain.stage.keyed_params(params), plain.input_keys, {})
-    assert plain.extra == {} and plain.key == before  # unset: existing train entries keep their keys
+    before = cache_key("train", plain.stage.version, plain.stage.keyed_params(params), plain.input_keys,
+                       {"seed": seed})
+    assert plain.extra == {"seed": seed} and plain.key == before  # unset: nothing but the seed in extra
     base = train_node(write_manifest(folder, "a", init_checkpoint=str(source))).key
     copy = tmp_path / "moved" / "pretrained.pt"
     copy.parent.mkdir()

@@ -2,8 +2,8 @@
 
 ``key = sha256(canonical JSON of {stage, version, params, inputs, extra})[:16]`` where ``inputs``
 maps each input role to the upstream entry's key and ``extra`` holds what the stage depends on
-outside the cache (a dataset root path, a split file's sha256). Change any of them and the key
-changes; change nothing and it stays.
+outside the cache (a dataset root path, a split file's sha256; the manifest seed for a
+``seeded`` stage). Change any of them and the key changes; change nothing and it stays.
 """
 
 from __future__ import annotations

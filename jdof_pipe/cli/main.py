@@ -102,13 +102,14 @@ def stages_cmd(markdown: bool) -> None:
         st = registry.get(name)
         inputs = st.inputs if not callable(st.inputs) else "depends on params"
         if markdown:
+            seeded = " The manifest seed is part of its key." if st.seeded else ""
             click.echo(f"### `{name}` (version {st.version})\n\n{st.doc}\n\nInputs: {inputs or '-'}. "
-                       f"Outputs: {', '.join(st.outputs)}.\n\n| param | default | type | meaning |\n|---|---|---|---|")
+                       f"Outputs: {', '.join(st.outputs)}.{seeded}\n\n| param | default | type | meaning |\n|---|---|---|---|")
             for k, p in st.params.items():
                 click.echo(f"| `{k}` | `{p.default!r}` | {p.describe()} | {p.doc} |")
             click.echo("")
         else:
-            click.echo(f"{name} (v{st.version}): {st.doc}")
+            click.echo(f"{name} (v{st.version}{', seeded' if st.seeded else ''}): {st.doc}")
             for k, p in st.params.items():
                 click.echo(f"    {k} = {p.default!r}  [{p.describe()}]  {p.doc}")
 
