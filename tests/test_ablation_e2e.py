@@ -96,9 +96,16 @@ def test_plan_reads_the_mask_copies_of_the_built_segment_entries(study) -> None:
     assert max(c for c in p.copies.values() if c is not None) > 1.0
 
 
-def test_rerun_reuses_every_entry(study) -> None:
+def test_gc_then_rerun_reuses_every_entry(study) -> None:
     tmp, _ = study
     before = json.loads((tmp / "docs/ablation.json").read_text())
+    # `cache gc` on the study's own manifest keeps every run (they are derived manifests, which a
+    # plain resolve of the file does not reach); only the report entry, keyed by --out, may go
+    gc = subprocess.run([sys.executable, "-m", "jdof_pipe.cli.main", "cache", "gc", "-m",
+                         str(ROOT / "manifests/ablation-synthetic.yaml"), "--cache-root", str(tmp / "c")],
+                        capture_output=True, text=True, timeout=120, cwd=tmp)
+    assert gc.returncode == 0, gc.stderr[-3000:]
+    assert set(re.findall(r"^removed ([^/\s]+)/", gc.stdout, re.M)) <= {"report"}, gc.stdout
     again = _ablation(tmp)
     assert again.returncode == 0, again.stderr[-3000:]
     after = json.loads((tmp / "docs/ablation.json").read_text())

@@ -20,6 +20,7 @@ import torch
 import yaml
 
 from jdof_pipe.cache.entry import Entry
+from jdof_pipe.cache.store import unreferenced
 from jdof_pipe.checkpoint import load_checkpoint, load_flownet
 from jdof_pipe.manifest import load_manifest
 from jdof_pipe.registry import Registry
@@ -140,6 +141,9 @@ def test_outputs_and_mask_refresh(site: Path) -> None:
     assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
     assert not entry.file("work/last.pt").exists()  # the resume checkpoint is dropped once complete
     assert entry.meta()["summary"]["produces"] == summary["produces"]
+    # `cache gc` on this manifest keeps the refresh's entries, which no resolve reaches
+    doomed = {(e.stage, e.key) for e in unreferenced(m.cache_root, {(n.name, n.key) for n in nodes.values()})}
+    assert ("flow", flow_key) not in doomed and ("segment", seg_key) not in doomed
 
 
 def test_loss_probe_scores_the_initial_and_final_nets_and_leaves_training_alone(site: Path) -> None:

@@ -29,12 +29,23 @@ def remove_entry(entry: Entry) -> None:
     shutil.rmtree(trash, ignore_errors=True)
 
 
+def produced(entry: Entry) -> list[tuple[str, str]]:
+    """``(stage, key)`` of the entries ``entry`` made while it ran (the trainer's mask refreshes): the
+    ``produces`` list of its ``summary.json``, which completion copies into meta's ``summary``."""
+    summary = (entry.meta() or {}).get("summary") or {}
+    return [(str(s), str(k)) for s, k in summary.get("produces", [])]
+
+
 def unreferenced(root: Path, keep: Iterable[tuple[str, str]]) -> list[Entry]:
-    """Entries whose ``(stage, key)`` is not in ``keep`` nor produced by a kept entry."""
+    """Entries whose ``(stage, key)`` is not in ``keep`` nor produced by a kept entry (transitively)."""
     keep_set = set(keep)
     entries = list(iter_entries(root))
-    for e in entries:  # entries a kept entry produced (e.g. the trainer's refreshed masks) are kept
-        if (e.stage, e.key) in keep_set:
-            for child in (e.meta() or {}).get("produces", []):
-                keep_set.add(tuple(child))
+    by_id = {(e.stage, e.key): e for e in entries}
+    todo = [by_id[k] for k in keep_set if k in by_id]
+    while todo:
+        for child in produced(todo.pop()):
+            if child not in keep_set:
+                keep_set.add(child)
+                if child in by_id:
+                    todo.append(by_id[child])
     return [e for e in entries if (e.stage, e.key) not in keep_set]

@@ -28,13 +28,13 @@ def ablation(manifest_path: Path, cache_root: Path | None, quick: bool, out: Pat
     """Train and evaluate every variant of the manifest's ablation: section (M / S, with and without
     BiE, each T_R) with the same data, seeds and budget; write OUT, ablation.json and the study's
     HTML report. Entries already in the cache are reused, so a rerun only builds what changed."""
-    from jdof_pipe.ablation import expand, load_ablation, run_study
+    from jdof_pipe.ablation import expand, run_study
+    from jdof_pipe.ablation.keep import load_study
     from jdof_pipe.ablation.estimate import describe_plan, plan
     from jdof_pipe.ablation.publish import publish
 
     manifest, registry = open_manifest(manifest_path, cache_root)
-    train_offset = manifest.stage_params.get("train", {}).get("seed_offset", 0)
-    spec = load_ablation(manifest_path, registry, default_seed=train_offset)
+    spec = load_study(manifest, registry)
     if dry_run:
         from jdof_pipe.resolve import resolve
 

@@ -115,7 +115,11 @@ def verify(manifest_path: Path | None, cache_root: Path | None, repair: bool) ->
 @cache_root_option
 @click.option("--dry-run", is_flag=True, help="List what would be removed.")
 def gc(manifest_paths: tuple[Path, ...], cache_root: Path | None, dry_run: bool) -> None:
-    """Remove entries that no stage of the given manifest(s) resolves to."""
+    """Remove entries that no stage of the given manifest(s) resolves to.
+
+    A manifest with an ``ablation:`` section also keeps every entry of its study (each variant and
+    seed, full and --quick), and a kept train entry keeps the masks its refresh made."""
+    from jdof_pipe.ablation.keep import study_entries
     from jdof_pipe.resolve import resolve
 
     keep: set[tuple[str, str]] = set()
@@ -124,6 +128,7 @@ def gc(manifest_paths: tuple[Path, ...], cache_root: Path | None, dry_run: bool)
         manifest, registry = open_manifest(mp, cache_root)
         root = manifest.cache_root
         keep |= {(n.name, n.key) for n in resolve(manifest, registry).values()}
+        keep |= study_entries(manifest, registry)
     assert root is not None
     doomed = unreferenced(root, keep)
     for e in doomed:
