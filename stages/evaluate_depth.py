@@ -6,6 +6,7 @@ Params:    ``protocol`` (``auto``: eigen for velodyne GT, benchmark otherwise), 
            ``max_depth`` (80 m by convention; the paper's text mentions 0-120 m: 120), ``garg_crop``
            (null: on for eigen), ``median_scaling``, ``width``/``height`` (null: the training size),
            ``untrained`` (also evaluate the freshly initialised nets of the same config and seed),
+           ``constant`` (also score a constant depth, median-scaled: :mod:`jdof_pipe.evaluation.constant`),
            ``samples`` (frames saved for the report), ``batch_size``, ``device``.
 Method:    each GT frame's image is resized to the working size (as the shard stage does), the
            finest disparity goes through ``disp_to_depth``, then the protocol of
@@ -15,7 +16,8 @@ Outputs:   ``frames/<part>.parquet``, ``frames.parquet``  a row per frame and mo
            ``samples/<key>.npz``  the first ``samples`` frames: image, gt, pred (scaled, clamped,
                                   at GT size), error (AbsRel map, NaN = no GT), dynamic (if any)
            ``summary.json``       protocol options, per model means (all / static / dynamic),
-                                  median-scaling ratio statistics, trained-vs-untrained comparison
+                                  median-scaling ratio statistics, trained-vs-untrained and
+                                  trained-vs-constant comparisons
 Resources: 1 cpu per part (a GPU helps for the paper-size nets).
 """
 
@@ -36,6 +38,8 @@ PARAMS = {
     "width": Param(None, (int, type(None)), "working width (null: the training size)", minimum=16),
     "height": Param(None, (int, type(None)), "working height (null: the training size)", minimum=16),
     "untrained": Param(False, bool, "also evaluate the untrained nets (same config and init seed)"),
+    "constant": Param(True, bool, "also score a constant depth, median-scaled to each frame's GT median: the "
+                      "floor a trained net must beat (only with median_scaling)"),
     "samples": Param(4, int, "frames whose pictures are saved for the report", minimum=0),
     "batch_size": Param(8, int, "frames per forward pass", minimum=1, keyed=False),
     "device": Param("auto", str, "auto (cuda when available), cpu, cuda or cuda:N", keyed=False),
@@ -85,6 +89,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
 
     from jdof_pipe.data.frames import read_rgb
     from jdof_pipe.evaluation import models
+    from jdof_pipe.evaluation.constant import ConstantDepth
     from jdof_pipe.evaluation.depth_rows import DEPTH_ROW_SCHEMA, frame_row
     from jdof_pipe.evaluation.gt_entry import index_rows, load_part
     from jdof_pipe.evaluation.trained import trained_model
@@ -94,6 +99,8 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     model = trained_model(ctx.inputs["model"], ctx.seed, p["width"], p["height"])
     predictors = models.depth_predictors(model, p["device"], p["untrained"])
     protocol = _protocol(ctx)
+    if p["constant"] and protocol.median_scaling:
+        predictors["constant"] = ConstantDepth(model.size)
     sample_keys = _sample_keys(ctx)
     index = index_rows(gt_entry, part)
     depths, masks = load_part(gt_entry, part)
@@ -118,7 +125,7 @@ def _finalize(ctx: Context, w: PartWriter) -> None:
     import pyarrow.parquet as pq
 
     from jdof_pipe.evaluation.gt_entry import gt_protocol, index_rows
-    from jdof_pipe.evaluation.summary import beats, depth_summary
+    from jdof_pipe.evaluation.summary import comparisons, depth_summary
 
     table = pa.concat_tables([pq.read_table(ctx.entry.file(f"frames/{p}.parquet")) for p in ctx.entry.parts()])
     pq.write_table(table, w.path("frames.parquet"))
@@ -128,13 +135,12 @@ def _finalize(ctx: Context, w: PartWriter) -> None:
     summary = {"protocol": dataclasses.asdict(_protocol(ctx)), "gt_protocol": gt_protocol(gt),
                "gt_entry": gt.key, "model_entry": ctx.inputs["model"].key,
                "frames": models["trained"]["frames"], "models": models, "samples": sample_keys}
-    if "untrained" in models:
-        summary["trained_beats_untrained"] = beats(models, "trained", "untrained")
+    summary.update(comparisons(models))
     w.path("summary.json").write_text(json.dumps(summary, indent=1) + "\n")
 
 
 STAGE = Stage(
-    name="evaluate-depth", version="1", doc="depth metrics of a trained DepthNet on exported GT (Eigen / benchmark)",
+    name="evaluate-depth", version="2", doc="depth metrics of a trained DepthNet on exported GT (Eigen / benchmark)",
     params=PARAMS, outputs=["frames/*.parquet", "frames.parquet", "samples/*.npz", "summary.json"],
     parts=_parts, run_part=_run_part, finalize=_finalize, inputs={"model": "train", "gt": "export-gt"},
     resources=Resources(cpus=1, mem="4G", time="01:00:00"), seeded=True,

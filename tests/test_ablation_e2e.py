@@ -69,7 +69,8 @@ def test_markdown_and_report_show_the_table(study) -> None:
     page = report.read_text()
     assert "Ablation (paper Table 1 layout)" in page and "QUICK SMOKE RUN" in page
     section = page.split("Ablation (paper Table 1 layout)")[1].split("</section>")[0]
-    assert section.count("<tr") == 1 + 8 + 2 + 8  # header, variants, untrained + DIS, the paper's rows
+    assert section.count("<tr") == 1 + 8 + 3 + 8  # header, variants, untrained + constant + DIS, the paper's
+    assert "constant depth (median-scaled)" in section and "constant depth (median-scaled)" in md
     first = data["variants"][0]["runs"][0]["depth"]["all"]["abs_rel"]
     assert f"<td>{first:.4f}</td>" in section
     assert "Depth" in page and page.count("<img") > 4  # the report variant's own sections follow

@@ -124,6 +124,19 @@ def test_markdown_is_generated_complete_and_labels_a_quick_run() -> None:
     assert "Test CPU, 2 cores" in md and "/c/report.html" in md
     full = render_markdown(results({k: [v] for k, v in GOOD.items()}), "cmd")
     assert "QUICK" not in full and "Every variant beats the untrained network" in full
+    assert "constant depth" not in full and "did not beat" not in full  # no such row: no such line
+
+
+def test_a_constant_depth_row_is_a_second_floor() -> None:
+    res = results({k: [v] for k, v in GOOD.items()})  # untrained 0.5: every variant beats it
+    res["baselines"]["constant"] = {"depth": _depth(0.25), "flow": None}
+    md = render_markdown(res, "cmd")
+    assert "| constant depth (median-scaled) | - | 0.2500 |" in md
+    assert "Every variant beats the untrained network on AbsRel (0.5000)." in md
+    # 0.25 is beaten only by s-nobie-3000 (0.22), s-nobie-5000 (0.24), s-bie-3000 (0.20), s-bie-5000 (0.23)
+    assert ("**Caution**: 4 of 8 variants do not beat a constant depth (median-scaled) on AbsRel (0.2500): "
+            "M (w/o BiE), S (w/o BiE) 1000, M (with BiE), S (with BiE) 1000.") in md
+    assert "Training did not beat a constant depth (median-scaled) in every variant" in md
 
 
 class _Cells(HTMLParser):

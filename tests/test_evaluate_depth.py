@@ -76,7 +76,8 @@ FAR = {"max_depth": 300.0}  # the synthetic GT reaches 255 m: no clamp of a corr
 
 def test_perfect_predictor_has_zero_error(world: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     summary, rows, _ = _evaluate(world, monkeypatch, BENCH, FAR, lambda d, m: d)
-    assert summary["protocol"]["name"] == "benchmark" and summary["frames"] == len(rows) == 3
+    assert summary["protocol"]["name"] == "benchmark" and summary["frames"] == 3
+    assert len(rows) == 6 and {r["model"] for r in rows} == {"trained", "constant"}  # constant: on by default
     trained = summary["models"]["trained"]
     for part in ("all", "static", "dynamic"):
         errs = trained[part]
@@ -104,6 +105,28 @@ def test_scaled_predictor_with_and_without_median_scaling(world: Path, monkeypat
     for k in ("abs_rel", "rmse", "a1"):
         assert mean[k] == pytest.approx(np.mean([e[k] for e in expected]), rel=1e-5)
     assert 0.9 < mean["abs_rel"] <= 1.0  # 1.0 exactly were it not for the clamp of far pixels
+
+
+def test_constant_depth_scores_each_frames_gt_median(world: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    summary, rows, nodes = _evaluate(world, monkeypatch, BENCH, {"max_depth": 20.0}, lambda d, m: d)
+    expected = []
+    for r in pq.read_table(nodes["export-gt"].entry.file("index.parquet")).to_pylist():
+        image = Path(r["image"])
+        g = read_depth_png(image.parents[2] / "proj_depth/groundtruth/image_02" / image.name).astype(np.float64)
+        g = g[g > 0]  # benchmark: every GT pixel
+        p = np.clip(np.median(g), 1e-3, 20.0)  # median scaling of a constant, then the clamp
+        expected.append({"abs_rel": np.mean(np.abs(g - p) / g), "rmse": np.sqrt(np.mean((g - p) ** 2)),
+                         "a1": np.mean(np.maximum(g / p, p / g) < 1.25)})
+    const = summary["models"]["constant"]["all"]
+    for k in ("abs_rel", "rmse", "a1"):
+        assert const[k] == pytest.approx(np.mean([e[k] for e in expected]), rel=1e-5)
+    assert const["abs_rel"] > 0.2  # a real floor: far from the (clamped) GT predictor's
+    assert summary["trained_beats_constant"]["abs_rel"] and summary["trained_beats_constant"]["a1"]
+    assert sorted({r["model"] for r in rows}) == ["constant", "trained"]
+    # no constant row without median scaling (a constant has no scale), nor when switched off
+    for ev in ({"median_scaling": False}, {"constant": False}):
+        summary, rows, _ = _evaluate(world, monkeypatch, BENCH, ev, lambda d, m: d)
+        assert set(summary["models"]) == {"trained"} and "trained_beats_constant" not in summary
 
 
 def test_error_only_on_moving_cars_shows_in_dynamic(world: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -136,9 +159,9 @@ def test_eigen_protocol_masks_crops_and_bounds(world: Path, monkeypatch: pytest.
 
 def test_untrained_baseline_is_the_seeded_initial_net(world: Path) -> None:
     summary, rows, nodes = _evaluate(world, None, BENCH, {"untrained": True, "samples": 2}, name="nets")
-    assert set(summary["models"]) == {"trained", "untrained"} and len(rows) == 6
+    assert set(summary["models"]) == {"trained", "untrained", "constant"} and len(rows) == 9
     assert summary["models"]["trained"]["all"] != summary["models"]["untrained"]["all"]
-    assert set(summary["trained_beats_untrained"]) == set(DEPTH_KEYS)
+    assert set(summary["trained_beats_untrained"]) == set(summary["trained_beats_constant"]) == set(DEPTH_KEYS)
     # rebuild the untrained net by hand: manifest seed 3 + train seed_offset 0, the tiny config
     cfg = tiny_config()
     predictor = DepthPredictor(tiny_nets(3).depth.eval(), cfg.min_depth, cfg.max_depth, (128, 48),
@@ -184,7 +207,8 @@ def test_real_depth_selection_frame(world: Path, real_data: Path) -> None:
     nodes = run_stages(m, ["evaluate-depth"])
     summary = json.loads(nodes["evaluate-depth"].entry.file("summary.json").read_text())
     assert summary["protocol"]["name"] == "benchmark" and not summary["protocol"]["garg_crop"]
-    (row,) = pq.read_table(nodes["evaluate-depth"].entry.file("frames.parquet")).to_pylist()
+    row, const = pq.read_table(nodes["evaluate-depth"].entry.file("frames.parquet")).to_pylist()
+    assert (row["model"], const["model"], const["n_valid"]) == ("trained", "constant", row["n_valid"])
     gt = read_depth_png(real_data / "kitti_depth_selection/val_selection_cropped/groundtruth_depth/"
                         "2011_09_26_drive_0002_sync_groundtruth_depth_0000000053_image_02.png")
     assert row["n_valid"] == int((gt > 0).sum()) and not row["has_mask"] and row["static_abs_rel"] is None

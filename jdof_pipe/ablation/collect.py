@@ -63,7 +63,7 @@ def run_record(nodes: dict[str, Node], wall_seconds: float) -> dict[str, Any]:
 
 
 def baselines(nodes: dict[str, Node]) -> dict[str, Any]:
-    """The untrained nets and OpenCV DIS, where the run's evaluations computed them (the study
+    """The untrained nets, the constant depth and OpenCV DIS, where the run's evaluations computed them (the study
     takes them from its first run: the untrained nets are that run's initial weights)."""
     depth, flow = (read_summary(nodes[s].entry) for s in EVAL_STAGES)
     out: dict[str, Any] = {}
@@ -71,6 +71,8 @@ def baselines(nodes: dict[str, Node]) -> dict[str, Any]:
         untrained_flow = flow["models"].get("untrained")
         out["untrained"] = {"depth": depth_figures(depth["models"]["untrained"]),
                             "flow": flow_figures(untrained_flow) if untrained_flow else None}
+    if "constant" in depth["models"]:  # a constant depth, median-scaled: the floor any net must beat
+        out["constant"] = {"depth": depth_figures(depth["models"]["constant"]), "flow": None}
     if "dis" in flow["models"]:
         out["dis"] = {"depth": None, "flow": flow_figures(flow["models"]["dis"])}
     return out

@@ -48,20 +48,29 @@ def verdict_lines(checks: Sequence[Check]) -> list[str]:
     return out
 
 
-def untrained_lines(results: Mapping[str, Any], rows: Sequence[TableRow]) -> list[str]:
-    base = results.get("baselines", {}).get("untrained")
-    ref = (base or {}).get("depth", {}).get("all") if base else None
-    if not ref:
-        return []
-    ours = [r for r in rows if r.group == "ours" and r.values.get("abs_rel") is not None]
-    worse = [r.label + (f" {r.key[2]}" if r.key and r.key[2] else "") for r in ours
-             if r.values["abs_rel"] >= ref["abs_rel"]]  # type: ignore[operator]
-    if not worse:
-        return [f"Every variant beats the untrained network on AbsRel ({ref['abs_rel']:.4f})."]
-    verb = "does" if len(worse) == 1 else "do"
-    return [f"**Caution**: {len(worse)} of {len(ours)} variants {verb} not beat the untrained network on AbsRel "
-            f"({ref['abs_rel']:.4f}): {', '.join(worse)}. Where training has not beaten an untrained net, "
-            "the ordering of the rows measures noise, not the method."]
+REFERENCES = {"untrained": "the untrained network", "constant": "a constant depth (median-scaled)"}
+
+
+def reference_lines(results: Mapping[str, Any], rows: Sequence[TableRow]) -> list[str]:
+    """One line per reference row (the untrained nets, a constant depth): which variants do not beat it
+    on AbsRel; a **Caution** line when some do not."""
+    out = []
+    for name, what in REFERENCES.items():
+        base = results.get("baselines", {}).get(name)
+        ref = (base or {}).get("depth", {}).get("all") if base else None
+        if not ref:
+            continue
+        ours = [r for r in rows if r.group == "ours" and r.values.get("abs_rel") is not None]
+        worse = [r.label + (f" {r.key[2]}" if r.key and r.key[2] else "") for r in ours
+                 if r.values["abs_rel"] >= ref["abs_rel"]]  # type: ignore[operator]
+        if not worse:
+            out.append(f"Every variant beats {what} on AbsRel ({ref['abs_rel']:.4f}).")
+            continue
+        verb = "does" if len(worse) == 1 else "do"
+        out.append(f"**Caution**: {len(worse)} of {len(ours)} variants {verb} not beat {what} on AbsRel "
+                   f"({ref['abs_rel']:.4f}): {', '.join(worse)}. Where training has not beaten it, the ordering "
+                   "of the rows measures noise, not the method.")
+    return [x for line in out for x in (line, "")][:-1]
 
 
 def _setup(results: Mapping[str, Any]) -> list[str]:
@@ -119,9 +128,11 @@ def render_markdown(results: Mapping[str, Any], command: str, report: str | None
         lines += ["> **QUICK SMOKE RUN** (`--quick`): tiny images and a few optimiser steps. These numbers check "
                   "that the study runs end to end; they say nothing about the method. The full study is "
                   f"`jdof-pipe ablation -m {results['manifest']}`.", ""]
-    caution = untrained_lines(results, rows)
-    verdict = overall(checks) + (" Training did not beat the untrained network in every variant (see below)."
-                                 if caution and caution[0].startswith("**Caution**") else "")
+    caution = reference_lines(results, rows)
+    beaten = [REFERENCES[n] for n in REFERENCES if any(line.startswith("**Caution**") and REFERENCES[n] in line
+                                                         for line in caution)]
+    verdict = overall(checks) + (f" Training did not beat {' nor '.join(beaten)} in every variant (see below)."
+                                 if beaten else "")
     lines += [f"**Verdict** ({'quick run' if quick else 'full study'}): {verdict}", "",
               "## Setup", "", *_setup(results), "", "## Results", "",
               "Rows in the paper's order (Table 1); the paper's KITTI rows (italic) are a reference for the layout "

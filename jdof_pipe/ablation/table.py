@@ -64,7 +64,8 @@ def variant_row(variant: Mapping[str, Any]) -> TableRow:
     return TableRow(variant["label"], "ours", values, key, std, len(runs), extra)
 
 
-BASELINE_LABELS = {"untrained": "untrained network (same init)", "dis": "OpenCV DIS (flow only)"}
+BASELINE_LABELS = {"untrained": "untrained network (same init)", "constant": "constant depth (median-scaled)",
+                   "dis": "OpenCV DIS (flow only)"}
 
 
 def table_rows(results: Mapping[str, Any], paper: bool = True) -> list[TableRow]:

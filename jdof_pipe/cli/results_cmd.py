@@ -17,9 +17,13 @@ DEPTH_COLS = (("abs_rel", "AbsRel"), ("sq_rel", "SqRel"), ("rmse", "RMS"), ("rms
 
 def depth_lines(summary: dict[str, Any]) -> list[str]:
     """The paper's depth table: one row per model (and static / dynamic pixels where known)."""
+    from jdof_pipe.evaluation.summary import DEPTH_REFERENCES
+
     head = f"{'model':<22}" + "".join(f"{name:>9}" for _, name in DEPTH_COLS)
     lines = [head, "-" * len(head)]
-    for model, m in summary["models"].items():
+    first = [m for m in ("trained", *DEPTH_REFERENCES) if m in summary["models"]]
+    for model in first + sorted(set(summary["models"]) - set(first)):
+        m = summary["models"][model]
         for part in ("all", "static", "dynamic"):
             vals = m.get(part)
             if vals:
@@ -92,6 +96,7 @@ def mask_lines(cache_root: Path, mask_entries: dict[str, str]) -> list[str]:
 def results(manifest_path: Path, cache_root: Path | None) -> None:
     """Print the training loss terms (epoch means and the loss probe), the depth and flow tables of the
     manifest's evaluation entries and the report's path."""
+    from jdof_pipe.evaluation.summary import DEPTH_REFERENCES
     from jdof_pipe.resolve import resolve
 
     manifest, registry = open_manifest(manifest_path, cache_root)
@@ -115,9 +120,10 @@ def results(manifest_path: Path, cache_root: Path | None) -> None:
         click.echo(f"\n{title}{extra}:")
         for line in fn(summary):
             click.echo("  " + line)
-        if "trained_beats_untrained" in summary:
-            better = [k for k, v in summary["trained_beats_untrained"].items() if v]
-            click.echo(f"  trained beats untrained on {len(better)} of 7 metrics: {', '.join(better) or 'none'}")
+        for ref in DEPTH_REFERENCES:
+            if f"trained_beats_{ref}" in summary:
+                better = [k for k, v in summary[f"trained_beats_{ref}"].items() if v]
+                click.echo(f"  trained beats {ref} on {len(better)} of 7 metrics: {', '.join(better) or 'none'}")
         shown = True
     report = nodes.get("report")
     if report is not None and report.entry.is_complete():

@@ -43,6 +43,14 @@ def beats(summary: Mapping[str, Mapping[str, Any]], better: str, worse: str) -> 
     return {k: (a[k] > b[k]) if k in HIGHER_IS_BETTER else (a[k] < b[k]) for k in DEPTH_KEYS}
 
 
+DEPTH_REFERENCES = ("untrained", "constant")  # the rows the trained net is compared with
+
+
+def comparisons(summary: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, bool]]:
+    """``{"trained_beats_<ref>": beats(trained, ref)}`` for each of :data:`DEPTH_REFERENCES` present."""
+    return {f"trained_beats_{ref}": beats(summary, "trained", ref) for ref in DEPTH_REFERENCES if ref in summary}
+
+
 FLOW_COUNTS = ("n_valid", "n_outliers", "epe_sum", "epe", "fl_all")
 FLOW_OBJ = ("n_valid_bg", "n_outliers_bg", "n_valid_fg", "n_outliers_fg", "fl_bg", "fl_fg")
 

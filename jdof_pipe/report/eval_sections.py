@@ -6,6 +6,7 @@ import json
 from typing import Any
 
 from jdof_pipe.cache.entry import Entry
+from jdof_pipe.evaluation.summary import DEPTH_REFERENCES
 from jdof_pipe.npzio import load_npz
 from jdof_pipe.report.embed import img_tag
 from jdof_pipe.report.page import figure_row, note, section
@@ -13,8 +14,9 @@ from jdof_pipe.report.panels import depth_panels, flow_key, flow_panels
 from jdof_pipe.report.reference import PAPER_DEPTH, PAPER_FLOW, PAPER_LABEL
 from jdof_pipe.report.tables import depth_table, flow_table
 
-LABELS = {"trained": "ours (trained)", "untrained": "untrained network", "dis": "OpenCV DIS (classical)"}
-ORDER = ("trained", "untrained", "dis")
+LABELS = {"trained": "ours (trained)", "untrained": "untrained network",
+          "constant": "constant depth (median-scaled)", "dis": "OpenCV DIS (classical)"}
+ORDER = ("trained", "untrained", "constant", "dis")
 
 
 def _ordered(models: dict[str, Any]) -> list[str]:
@@ -38,10 +40,11 @@ def depth_section(entry: Entry, max_samples: int) -> str:
                     f"{trained['ratio_median']:.3f}, std {trained['ratio_std']:.3f})" if proto["median_scaling"]
                     else "no median scaling") + "; metrics per image, then averaged."),
             depth_table(rows, {PAPER_LABEL})]
-    if "trained_beats_untrained" in s:
-        won = [k for k, v in s["trained_beats_untrained"].items() if v]
-        body.append(note(f"trained beats the untrained network on {len(won)} of 7 metrics"
-                         + (f" ({', '.join(won)})" if won else "") + "."))
+    for ref in DEPTH_REFERENCES:
+        if f"trained_beats_{ref}" in s:
+            won = [k for k, v in s[f"trained_beats_{ref}"].items() if v]
+            body.append(note(f"trained beats the {LABELS[ref]} on {len(won)} of 7 metrics"
+                             + (f" ({', '.join(won)})" if won else "") + "."))
     split = [(f"{LABELS.get(n, n)}: {part} ({models[n][f'frames_{part}']} frames)", models[n][part])
              for n in names for part in ("static", "dynamic") if models[n][part] is not None]
     if split:
