@@ -6,7 +6,7 @@ evaluations after it) with ``seed_offset`` 0, 1, ... (other initial weights and 
 world, shards, flow and masks stay the demo's, so only the first run builds them) and prints, per
 offset, the loss probe's initial -> final value of every term (same samples, same masks:
 ``jdof_pipe.train.probe``) and the Eigen-protocol depth metrics the trained net beats the untrained
-one on, next to the machine.
+one on and a constant depth (median-scaled) beside it, next to the machine.
 
     python benchmarks/demo_seeds.py [-m manifests/synthetic-demo.yaml] [--seeds 4] [--set epochs=6 ...]
 
@@ -68,7 +68,7 @@ def main() -> None:
     manifest = yaml.safe_load(args.manifest.read_text())
     print(f"machine: {cpu_model()}, {cores()}; manifest {args.manifest.name}, train overrides {sets or 'none'}")
     print(f"{'offset':>6} " + " ".join(f"{t + ' init->final':>22}" for t in TERMS)
-          + f" {'AbsRel trained/untr.':>21} {'beats':>6} {'s':>5}")
+          + f" {'AbsRel trained/untr.':>21} {'beats':>6} {'const.':>7} {'beats':>6} {'s':>5}")
     with tempfile.TemporaryDirectory() as tmp:
         cache = args.cache_root or Path(tmp) / "cache"
         for offset in range(args.seeds):
@@ -77,9 +77,15 @@ def main() -> None:
             cells = [f"{p['initial'][t]:>9.3f} -> {p['final'][t]:<8.3f}"
                      f"{'v' if p['final'][t] < p['initial'][t] else '^'}" if p else f"{'-':>22}" for t in TERMS]
             wins = sum(bool(v) for v in r["depth"].get("trained_beats_untrained", {}).values())
+            const = sum(bool(v) for v in r["depth"].get("trained_beats_constant", {}).values())
             absrel = f"{models['trained']['all']['abs_rel']:.3f} / {models['untrained']['all']['abs_rel']:.3f}"
-            print(f"{offset:>6} " + " ".join(cells) + f" {absrel:>21} {wins:>4}/7 {r['seconds']:>5.0f}", flush=True)
-    print("v: the probe's final value is lower than its initial one; ^: it is not")
+            c = models.get("constant", {}).get("all")
+            c_rel = f"{c['abs_rel']:.3f}" if c else "-"
+            print(f"{offset:>6} " + " ".join(cells) + f" {absrel:>21} {wins:>4}/7 {c_rel:>7} {const:>4}/7"
+                  f" {r['seconds']:>5.0f}", flush=True)
+    print("v: the probe's final value is lower than its initial one; ^: it is not; beats: of the 7 depth "
+          "metrics, how many the trained net is better on than the untrained net / a constant depth (const.: "
+          "its AbsRel, median-scaled)")
 
 
 if __name__ == "__main__":
