@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from html.parser import HTMLParser
 
@@ -137,6 +138,11 @@ def test_a_constant_depth_row_is_a_second_floor() -> None:
     assert ("**Caution**: 4 of 8 variants do not beat a constant depth (median-scaled) on AbsRel (0.2500): "
             "M (w/o BiE), S (w/o BiE) 1000, M (with BiE), S (with BiE) 1000.") in md
     assert "Training did not beat a constant depth (median-scaled) in every variant" in md
+    # the baseline rows keep their order when ablation.json (written with sorted keys) is read back
+    back = json.loads(json.dumps(res, sort_keys=True))
+    assert [r.label for r in table_rows(back) if r.group == "baseline"] == [
+        "untrained network (same init)", "constant depth (median-scaled)", "OpenCV DIS (flow only)"]
+    assert render_markdown(back, "cmd") == md
 
 
 class _Cells(HTMLParser):

@@ -51,24 +51,33 @@ def verdict_lines(checks: Sequence[Check]) -> list[str]:
 REFERENCES = {"untrained": "the untrained network", "constant": "a constant depth (median-scaled)"}
 
 
-def reference_lines(results: Mapping[str, Any], rows: Sequence[TableRow]) -> list[str]:
-    """One line per reference row (the untrained nets, a constant depth): which variants do not beat it
-    on AbsRel; a **Caution** line when some do not."""
-    out = []
-    for name, what in REFERENCES.items():
+def unbeaten(results: Mapping[str, Any], rows: Sequence[TableRow]) -> dict[str, tuple[float, list[str], int]]:
+    """``{reference: (its AbsRel, the variants that do not beat it, how many variants)}`` for each of
+    :data:`REFERENCES` the study measured."""
+    ours = [r for r in rows if r.group == "ours" and r.values.get("abs_rel") is not None]
+    out = {}
+    for name in REFERENCES:
         base = results.get("baselines", {}).get(name)
         ref = (base or {}).get("depth", {}).get("all") if base else None
-        if not ref:
-            continue
-        ours = [r for r in rows if r.group == "ours" and r.values.get("abs_rel") is not None]
-        worse = [r.label + (f" {r.key[2]}" if r.key and r.key[2] else "") for r in ours
-                 if r.values["abs_rel"] >= ref["abs_rel"]]  # type: ignore[operator]
+        if ref:
+            worse = [r.label + (f" {r.key[2]}" if r.key and r.key[2] else "") for r in ours
+                     if r.values["abs_rel"] >= ref["abs_rel"]]  # type: ignore[operator]
+            out[name] = (float(ref["abs_rel"]), worse, len(ours))
+    return out
+
+
+def reference_lines(refs: Mapping[str, tuple[float, list[str], int]]) -> list[str]:
+    """A paragraph per reference (:func:`unbeaten`): every variant beats it, or a **Caution** naming those
+    that do not."""
+    out = []
+    for name, (abs_rel, worse, n) in refs.items():
+        what = REFERENCES[name]
         if not worse:
-            out.append(f"Every variant beats {what} on AbsRel ({ref['abs_rel']:.4f}).")
+            out.append(f"Every variant beats {what} on AbsRel ({abs_rel:.4f}).")
             continue
         verb = "does" if len(worse) == 1 else "do"
-        out.append(f"**Caution**: {len(worse)} of {len(ours)} variants {verb} not beat {what} on AbsRel "
-                   f"({ref['abs_rel']:.4f}): {', '.join(worse)}. Where training has not beaten it, the ordering "
+        out.append(f"**Caution**: {len(worse)} of {n} variants {verb} not beat {what} on AbsRel "
+                   f"({abs_rel:.4f}): {', '.join(worse)}. Where training has not beaten it, the ordering "
                    "of the rows measures noise, not the method.")
     return [x for line in out for x in (line, "")][:-1]
 
@@ -128,11 +137,11 @@ def render_markdown(results: Mapping[str, Any], command: str, report: str | None
         lines += ["> **QUICK SMOKE RUN** (`--quick`): tiny images and a few optimiser steps. These numbers check "
                   "that the study runs end to end; they say nothing about the method. The full study is "
                   f"`jdof-pipe ablation -m {results['manifest']}`.", ""]
-    caution = reference_lines(results, rows)
-    beaten = [REFERENCES[n] for n in REFERENCES if any(line.startswith("**Caution**") and REFERENCES[n] in line
-                                                         for line in caution)]
-    verdict = overall(checks) + (f" Training did not beat {' nor '.join(beaten)} in every variant (see below)."
-                                 if beaten else "")
+    refs = unbeaten(results, rows)
+    caution = reference_lines(refs)
+    missed = [REFERENCES[n] for n, (_, worse, _) in refs.items() if worse]
+    verdict = overall(checks) + (f" Training did not beat {' nor '.join(missed)} in every variant (see below)."
+                                 if missed else "")
     lines += [f"**Verdict** ({'quick run' if quick else 'full study'}): {verdict}", "",
               "## Setup", "", *_setup(results), "", "## Results", "",
               "Rows in the paper's order (Table 1); the paper's KITTI rows (italic) are a reference for the layout "

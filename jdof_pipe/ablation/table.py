@@ -71,7 +71,9 @@ BASELINE_LABELS = {"untrained": "untrained network (same init)", "constant": "co
 def table_rows(results: Mapping[str, Any], paper: bool = True) -> list[TableRow]:
     """Variants in the study's order, then the baselines, then (``paper``) the paper's rows."""
     rows = [variant_row(v) for v in results["variants"] if v["runs"]]
-    for name, b in results.get("baselines", {}).items():
+    baselines = results.get("baselines", {})
+    for name in [n for n in BASELINE_LABELS if n in baselines] + sorted(set(baselines) - set(BASELINE_LABELS)):
+        b = baselines[name]  # a fixed order: ablation.json is written with sorted keys
         rows.append(TableRow(BASELINE_LABELS.get(name, name), "baseline", flatten(b.get("depth"), b.get("flow"))))
     if paper:
         for kind, bie, t_r, metrics in PAPER_ABLATION:
