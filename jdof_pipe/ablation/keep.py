@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from jdof_pipe.ablation.collect import EVAL_STAGES
 from jdof_pipe.ablation.expand import expand
-from jdof_pipe.ablation.run import SHARED_STAGES
 from jdof_pipe.ablation.spec import AblationSpec, load_ablation
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.registry import Registry
@@ -37,8 +36,7 @@ def study_entries(manifest: Manifest, registry: Registry) -> set[tuple[str, str]
     spec = load_study(manifest, registry)
     keep: set[tuple[str, str]] = set()
     for quick in (False, True):
-        shared, runs = expand(manifest, spec, registry, quick)
-        keep |= {(n.name, n.key) for n in resolve(shared, registry, list(SHARED_STAGES)).values()}
-        for r in runs:
+        _, runs = expand(manifest, spec, registry, quick)
+        for r in runs:  # a run resolves the shared stages too (synth, shard, flow, export-gt: upstream)
             keep |= {(n.name, n.key) for n in resolve(r.manifest, registry, ["segment", *EVAL_STAGES]).values()}
     return keep

@@ -8,6 +8,7 @@ from typing import Any
 
 import click
 
+from jdof_pipe.cache.entry import Entry
 from jdof_pipe.cli.common import cache_root_option, manifest_option, open_manifest
 from jdof_pipe.train.metrics_log import LOSS_TERMS
 
@@ -82,7 +83,7 @@ def mask_lines(cache_root: Path, mask_entries: dict[str, str]) -> list[str]:
     for first, last, key in runs:
         epochs = f"epoch {first}" if first == last else f"epochs {first}-{last}"
         try:
-            seg = json.loads((Path(cache_root) / "segment" / key / "summary.json").read_text())
+            seg = json.loads(Entry(Path(cache_root), "segment", key).file("summary.json").read_text())
             counts = f"{seg['regions'] - seg['samples']} dynamic regions in {seg['samples']} samples"
         except (OSError, ValueError, KeyError, TypeError):
             counts = "its summary.json is not in the cache"
