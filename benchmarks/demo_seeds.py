@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import tempfile
 import time
@@ -26,22 +25,11 @@ from pathlib import Path
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _cli import cli, entry_of  # noqa: E402
 from _machine import cores, cpu_model  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 TERMS = ("ph", "flow_dp", "flow_net", "total")
-
-
-def _cli(*args: str) -> str:
-    res = subprocess.run([sys.executable, "-m", "jdof_pipe.cli.main", *args], capture_output=True, text=True)
-    if res.returncode != 0:
-        raise SystemExit(f"jdof-pipe {' '.join(args)} failed:\n{res.stderr[-2000:]}")
-    return res.stdout
-
-
-def _entry(cache: Path, stage: str, run_out: str) -> Path:
-    key = next(line.split()[1].rstrip(":") for line in run_out.splitlines() if line.startswith(f"{stage} "))
-    return cache / stage / key
 
 
 def one_run(manifest: dict, folder: Path, cache: Path, offset: int, sets: dict) -> dict:
@@ -51,9 +39,9 @@ def one_run(manifest: dict, folder: Path, cache: Path, offset: int, sets: dict) 
     path = folder / f"seed{offset}.yaml"
     path.write_text(yaml.safe_dump(body))
     t0 = time.perf_counter()
-    out = _cli("run", "all", "-m", str(path), "--cache-root", str(cache))
-    train = json.loads((_entry(cache, "train", out) / "summary.json").read_text())
-    depth = json.loads((_entry(cache, "evaluate-depth", out) / "summary.json").read_text())
+    out = cli("run", "all", "-m", str(path), "--cache-root", str(cache))
+    train = json.loads((entry_of(cache, "train", out) / "summary.json").read_text())
+    depth = json.loads((entry_of(cache, "evaluate-depth", out) / "summary.json").read_text())
     return {"probe": train.get("probe") or {}, "depth": depth, "seconds": time.perf_counter() - t0}
 
 

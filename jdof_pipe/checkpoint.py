@@ -72,6 +72,15 @@ def save_flownet(path: str | Path, flownet: torch.nn.Module, config: Any, info: 
     save_checkpoint(path, "flownet", {"config": config_to_dict(config), "state_dict": state, "info": info or {}})
 
 
+def save_nets(path: str | Path, nets: dict[str, torch.nn.Module], config: Any, info: dict[str, Any] | None = None) -> None:
+    """A ``kind: train`` checkpoint of just the networks (``nets``: ``{"depth", "pose", "flow"}`` ->
+    module; no optimiser, scheduler or RNG state, so it resumes nothing): ``config`` and ``models``
+    laid out as the trainer's payload (:func:`jdof_pipe.train.checkpointing.train_payload`), which
+    ``load_flownet``, ``jdof_pipe.predict.load_nets`` and ``load_depth_pose`` read."""
+    models = {n: {k: v.detach().cpu() for k, v in net.state_dict().items()} for n, net in nets.items()}
+    save_checkpoint(path, "train", {"config": config_to_dict(config), "models": models, "info": info or {}})
+
+
 def load_flownet(path: str | Path, device: str | torch.device = "cpu") -> torch.nn.Module:
     """Rebuild the FlowNet of a ``flownet`` or ``train`` checkpoint; another architecture is a UserError."""
     from jdof_pipe.models import FlowNet, ModelConfig

@@ -12,7 +12,7 @@ from typing import Any
 from jdof_pipe.cache.entry import Entry
 from jdof_pipe.cache.keys import cache_key
 from jdof_pipe.errors import UserError
-from jdof_pipe.manifest.load import resolve_params_raw
+from jdof_pipe.manifest.load import resolve_params_raw, stage_overrides
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.registry import Registry
 from jdof_pipe.stage import Resources, Stage
@@ -37,7 +37,7 @@ class Node:
 
 
 def resolve_params(stage: Stage, manifest: Manifest) -> dict[str, Any]:
-    return resolve_params_raw(stage, manifest.stage_params.get(stage.name, {}))
+    return resolve_params_raw(stage, stage_overrides(stage, manifest.stage_params))
 
 
 def resolve_resources(stage: Stage, manifest: Manifest) -> Resources:

@@ -156,6 +156,8 @@ class Stage:
     sharded: bool = True
     seeded: bool = False
     distributed: bool = False  # True: under torchrun every rank runs run_part; rank 0 commits
+    params_from: str | None = None  # start from this stage's manifest params (its own section on top)
+    not_inherited: tuple[str, ...] = ()  # ... except these keys
 
     def input_roles(self, params: Mapping[str, Any], manifest: "Manifest") -> dict[str, str]:
         """Resolve ``inputs`` to ``{role: stage name}`` for these params."""

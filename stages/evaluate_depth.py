@@ -1,7 +1,9 @@
 """Stage ``evaluate-depth``: a trained DepthNet against exported GT depth -> per-frame Parquet + summary.
 
 Inputs:    ``model`` -> the ``train`` stage's entry (``checkpoint.pt``, kind train; its shard entry
-           gives the working size); ``gt`` -> the ``export-gt`` stage's entry.
+           gives the working size); ``gt`` -> the ``export-gt`` stage's entry; ``baseline`` -> the
+           ``train-baseline`` stage's entry when the manifest has that stage (scored as model
+           ``monodepth2``, at the same working size).
 Params:    ``protocol`` (``auto``: eigen for velodyne GT, benchmark otherwise), ``min_depth``,
            ``max_depth`` (80 m by convention; the paper's text mentions 0-120 m: 120), ``garg_crop``
            (null: on for eigen), ``median_scaling``, ``width``/``height`` (null: the training size),
@@ -24,7 +26,9 @@ Resources: 1 cpu per part (a GPU helps for the paper-size nets).
 from __future__ import annotations
 
 import json
+from typing import Any, Mapping
 
+from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
 
 PARAMS = {
@@ -44,6 +48,16 @@ PARAMS = {
     "batch_size": Param(8, int, "frames per forward pass", minimum=1, keyed=False),
     "device": Param("auto", str, "auto (cuda when available), cpu, cuda or cuda:N", keyed=False),
 }
+
+
+BASELINE = "monodepth2"  # the model name of the train-baseline entry's rows
+
+
+def _inputs(params: Mapping[str, Any], manifest: Manifest) -> dict[str, str]:
+    roles = {"model": "train", "gt": "export-gt"}
+    if "train-baseline" in manifest.stages:
+        roles["baseline"] = "train-baseline"
+    return roles
 
 
 def _parts(ctx: Context) -> list[str]:
@@ -98,6 +112,9 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     gt_entry = ctx.inputs["gt"]
     model = trained_model(ctx.inputs["model"], ctx.seed, p["width"], p["height"])
     predictors = models.depth_predictors(model, p["device"], p["untrained"])
+    if "baseline" in ctx.inputs:
+        base = trained_model(ctx.inputs["baseline"], ctx.seed, *model.size)
+        predictors[BASELINE] = models.depth_predictors(base, p["device"])["trained"]
     protocol = _protocol(ctx)
     if p["constant"] and protocol.median_scaling:
         predictors["constant"] = ConstantDepth(model.size)
@@ -140,8 +157,8 @@ def _finalize(ctx: Context, w: PartWriter) -> None:
 
 
 STAGE = Stage(
-    name="evaluate-depth", version="2", doc="depth metrics of a trained DepthNet on exported GT (Eigen / benchmark)",
+    name="evaluate-depth", version="3", doc="depth metrics of a trained DepthNet on exported GT (Eigen / benchmark)",
     params=PARAMS, outputs=["frames/*.parquet", "frames.parquet", "samples/*.npz", "summary.json"],
-    parts=_parts, run_part=_run_part, finalize=_finalize, inputs={"model": "train", "gt": "export-gt"},
+    parts=_parts, run_part=_run_part, finalize=_finalize, inputs=_inputs,
     resources=Resources(cpus=1, mem="4G", time="01:00:00"), seeded=True,
 )

@@ -5,9 +5,13 @@ Inputs:    ``shards`` -> the ``shard`` stage's entry; with ``source: pretrain`` 
 Params:    ``source`` (``dis`` needs no training; ``checkpoint`` uses a FlowNet checkpoint file, whose
            sha256 enters the cache key; ``pretrain`` the ``flow-pretrain`` stage's FlowNet),
            ``dis_preset`` and the ``dis_<option>`` overrides of single DIS settings
-           (:mod:`jdof_pipe.flow.dis`; null = the preset's), ``checkpoint``, ``batch_size``, ``device``.
+           (:mod:`jdof_pipe.flow.dis`; null = the preset's), ``checkpoint``, ``rigid`` (with a
+           ``kind: train`` checkpoint: also its DepthNet + PoseNet's rigid flow), ``batch_size``, ``device``.
 Outputs:   ``flow/<part>.npz``  one array per sample key, (H, W, 2) float16 pixels at the working size
-           ``summary.json``     the source and the mean flow magnitude per part
+           ``rigid/<part>.npz`` with ``rigid: true``: the same keys, the rigid flow t -> t+1 of the
+                                checkpoint's depth (frame t) and pose (pair t, t+1) with the sample's K
+                                (:mod:`jdof_pipe.flow.rigid`), (H, W, 2) float16 pixels
+           ``summary.json``     the source (and ``rigid: true``) and the mean flow magnitude per part
 Resources: 1 cpu per part for DIS; a GPU for the checkpoint source on a cluster.
 """
 
@@ -46,6 +50,9 @@ PARAMS = {
                                     "robust to lighting changes)", keyed=False),
     "checkpoint": Param(None, (str, type(None)), "FlowNet checkpoint (.pt) for source: checkpoint "
                         "(its sha256 is keyed, not its path)", keyed=False),
+    # keyed through _key_extra, and only when set: flow entries without rigid flows keep their keys
+    "rigid": Param(False, bool, "also write rigid/<part>.npz: the rigid flow of the checkpoint's DepthNet and "
+                   "PoseNet (source: checkpoint with a kind: train checkpoint; for segment mode rigid)", keyed=False),
     "batch_size": Param(8, int, "FlowNet batch size", minimum=1, keyed=False),
     "device": Param("auto", str, "cpu, cuda or auto (cuda when available)", keyed=False),
 }
@@ -61,7 +68,14 @@ def _checkpoint_path(params: Mapping[str, Any], manifest: Manifest) -> Path:
     return p
 
 
+def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
+    if params["rigid"] and params["source"] != "checkpoint":
+        raise UserError(f"{manifest.where('stages', 'flow', 'params', 'rigid')}: rigid: true needs source: "
+                        f"checkpoint with a kind: train checkpoint (DepthNet + PoseNet), not source: {params['source']}")
+
+
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
+    _validate(params, manifest)  # also for a derived entry (the trainer's mask refresh)
     if params["source"] == "dis":
         from jdof_pipe.flow.dis import DisFlow, stage_options
 
@@ -74,7 +88,8 @@ def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
     if params["source"] != "checkpoint":
         return {}
     path = _checkpoint_path(params, manifest)
-    return {"checkpoint_sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+    rigid = {"rigid": True} if params["rigid"] else {}
+    return {"checkpoint_sha256": hashlib.sha256(path.read_bytes()).hexdigest(), **rigid}
 
 
 def p_is_net(params: Mapping[str, Any]) -> bool:
@@ -116,7 +131,13 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
 
         path = ctx.inputs["flownet"].file("flownet.pt") if p["source"] == "pretrain" else _checkpoint_path(p, ctx.manifest)
         net = CheckpointFlow(path, p["device"])
-        flows = net.flow_many(samples, p["batch_size"])
+        if p["rigid"]:
+            from jdof_pipe.flow.rigid import RigidFlow, flow_and_rigid
+
+            flows, rigids = flow_and_rigid(samples, net, RigidFlow(path, p["device"]), p["batch_size"])
+            save_npz(w.path(f"rigid/{part}.npz"), {k: v.astype(np.float16) for k, v in rigids.items()})
+        else:
+            flows = net.flow_many(samples, p["batch_size"])
     save_npz(w.path(f"flow/{part}.npz"), {k: v.astype(np.float16) for k, v in flows.items()})
     mags = [float(np.linalg.norm(v, axis=-1).mean()) for v in flows.values()]
     w.path(f"stats/{part}.json").write_text(json.dumps({"samples": len(flows), "mean_magnitude_px":
@@ -131,11 +152,13 @@ def _finalize(ctx: Context, w: PartWriter) -> None:
     source = {"dis": f"dis {ctx.params['dis_preset']}{options}",
               "pretrain": f"flow-pretrain {ctx.inputs.get('flownet')}",
               "checkpoint": f"checkpoint {ctx.params['checkpoint']}"}[ctx.params["source"]]
-    w.path("summary.json").write_text(json.dumps({"source": source, "parts": stats}, indent=1) + "\n")
+    rigid = {"rigid": True} if ctx.params["rigid"] else {}
+    w.path("summary.json").write_text(json.dumps({"source": source, **rigid, "parts": stats}, indent=1) + "\n")
 
 
 STAGE = Stage(
     name="flow", version="2", doc="forward flow t -> t+1 of each triplet's centre frame (DIS or FlowNet)",
-    params=PARAMS, outputs=["flow/*.npz", "summary.json"], parts=_parts, run_part=_run_part, finalize=_finalize,
-    inputs=_inputs, key_extra=_key_extra, resources=Resources(cpus=1, mem="4G", time="01:00:00"),
+    params=PARAMS, outputs=["flow/*.npz", "rigid/*.npz", "summary.json"], parts=_parts, run_part=_run_part,
+    finalize=_finalize, inputs=_inputs, key_extra=_key_extra, validate=_validate,
+    resources=Resources(cpus=1, mem="4G", time="01:00:00"),
 )

@@ -1,12 +1,24 @@
 """Stage ``segment``: flow -> motion-segmentation label maps and a per-region Parquet table.
 
-Inputs:    ``flow`` -> the ``flow`` stage's entry.
+Inputs:    ``flow`` -> the ``flow`` stage's entry; through its recorded ``shards`` input also the
+           shard entry (each sample's own K, :func:`jdof_pipe.cache.lineage.upstream_entry`) and,
+           when that shard entry's dataset is the ``synth`` stage's world, the world's exact GT.
 Params:    ``mode`` (``paper``: the paper's edge-based segmentation; ``residual``: remove the dominant
-           ego-motion first; ``hybrid``: both), ``min_area`` (px at 352x1216, scaled with the image area), ``threshold``.
+           ego-motion first, with the sample's K at the flow's resolution; ``hybrid``: both;
+           ``rigid``: where the flow disagrees with the flow entry's ``rigid`` arrays, the rigid
+           flow of a checkpoint's depth and pose, :mod:`jdof_pipe.segmentation.rigid`),
+           ``min_area`` (px at 352x1216, scaled with the image area), ``threshold``, and for
+           ``rigid`` mode ``rigid_px`` and ``rigid_ratio`` (keyed only in that mode).
 Outputs:   ``labels/<part>.npz``    one (H, W) uint8 label map per sample key: 0 = primary (static)
                                     region, 1..k dynamic regions, largest first
+           ``labels_t1/<part>.npz`` frame t+1's labels: the label map forward-warped by the flow
+                                    (:mod:`jdof_pipe.segmentation.warp_labels`)
            ``regions/<part>.parquet`` and ``regions.parquet``: a row per region (key, shard, region,
                                     area, bbox, mean flow, fraction, flow entry key, params hash)
+           ``quality/<part>.json``  mask-quality pixel counts against the synthetic world's GT
+                                    (:mod:`jdof_pipe.segmentation.quality`), or why there are none
+           ``summary.json``         counts of regions, and ``quality``: recall / precision (null,
+                                    with ``quality_reason``, on data without GT)
 Resources: 1 cpu per part.
 """
 
@@ -14,19 +26,35 @@ from __future__ import annotations
 
 import hashlib
 import json
+from typing import Any, Mapping
 
+from jdof_pipe.manifest.model import Manifest
+from jdof_pipe.segmentation.rigid import PX, RATIO
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
 
+RIGID_PARAMS = ("rigid_px", "rigid_ratio")
 PARAMS = {
-    "mode": Param("paper", str, "segmentation mode (hybrid: paper regions plus residual-motion regions)",
-                  choices=("paper", "residual", "hybrid")),
+    "mode": Param("paper", str, "segmentation mode (hybrid: paper regions plus residual-motion regions; rigid: "
+                  "flow vs the flow entry's rigid flow of depth + pose)", choices=("paper", "residual", "hybrid", "rigid")),
     "min_area": Param(3000, int, "minimum region area in px at 352x1216 (scaled with the image area)", minimum=0),
     "threshold": Param(0.5, float, "flow-gradient threshold in px/px (3x3 Sobel / 8)", minimum=0),
+    # keyed through _key_extra in rigid mode only: the other modes' entries keep their keys
+    "rigid_px": Param(PX, float, "rigid mode: a pixel moves when its flow is more than this many px from the "
+                      "rigid flow (px at 1216 px width, scaled with the image width: 1.5 px at 416) and more than "
+                      "rigid_ratio times the rigid flow's length", minimum=0, keyed=False),
+    "rigid_ratio": Param(RATIO, float, "rigid mode: the flow's distance from the rigid flow must also exceed this "
+                         "fraction of the rigid flow's length (unitless)", minimum=0, keyed=False),
 }
 
 
+def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
+    return {k: params[k] for k in RIGID_PARAMS} if params["mode"] == "rigid" else {}
+
+
 def _params_hash(params: dict) -> str:
-    return hashlib.sha256(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16]
+    """A short hash of the params that shape the labels (the rigid ones in rigid mode only)."""
+    used = {k: v for k, v in params.items() if params["mode"] == "rigid" or k not in RIGID_PARAMS}
+    return hashlib.sha256(json.dumps(used, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _parts(ctx: Context) -> list[str]:
@@ -38,21 +66,77 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    from jdof_pipe.cache.lineage import upstream_entry
+    from jdof_pipe.data.shard_entry import intrinsics_at, part_intrinsics, stored_size
+    from jdof_pipe.errors import UserError
     from jdof_pipe.npzio import load_npz, save_npz
     from jdof_pipe.segmentation import region_stats, segment_motion
+    from jdof_pipe.segmentation.quality import add_counts, empty_counts, frame_counts
+    from jdof_pipe.segmentation.sample_gt import world_of
+    from jdof_pipe.segmentation.warp_labels import warp_labels
 
     p = ctx.params
     flow_entry = ctx.inputs["flow"]
+    shards = upstream_entry(flow_entry, "shards", "the segment stage reads each sample's K")
+    samples, size = part_intrinsics(shards, part), stored_size(shards)
+    world, no_gt = world_of(shards)
     flows = load_npz(flow_entry.file(f"flow/{part}.npz"))
-    labels, rows = {}, []
+    rigids = _rigid_flows(flow_entry, part, flows) if p["mode"] == "rigid" else {}
+    labels, labels_t1, rows = {}, {}, []
+    counts, without_gt = empty_counts(), 0
     for key in sorted(flows):
         flow = flows[key].astype(np.float32)
-        lab = segment_motion(flow, mode=p["mode"], min_area=p["min_area"], threshold=p["threshold"])
-        labels[key] = lab.astype(np.uint8)
+        if key not in samples:
+            raise UserError(f"{flow_entry.file(f'flow/{part}.npz')}: sample {key!r} is not in shard part {part} "
+                            f"of {shards.path}")
+        K, meta = samples[key]
+        rigid = rigids[key].astype(np.float32) if key in rigids else None
+        lab = segment_motion(flow, mode=p["mode"], min_area=p["min_area"], threshold=p["threshold"],
+                             K=intrinsics_at(K, size, flow.shape), rigid=rigid, rigid_px=p["rigid_px"],
+                             rigid_ratio=p["rigid_ratio"]).astype(np.uint8)
+        labels[key], labels_t1[key] = lab, warp_labels(lab, flow)
         for r in region_stats(lab, flow):
             rows.append({"key": key, "shard": part, **r, "flow_entry": flow_entry.key, "params_hash": _params_hash(p)})
+        gt = world.sample(meta, flow.shape[:2]) if world is not None else None
+        if gt is not None:
+            counts = add_counts(counts, frame_counts(lab, gt.obj, gt.motion))
+        without_gt += world is not None and gt is None
     save_npz(w.path(f"labels/{part}.npz"), labels)
+    save_npz(w.path(f"labels_t1/{part}.npz"), labels_t1)
     pq.write_table(pa.Table.from_pylist(rows), w.path(f"regions/{part}.parquet"))
+    quality = {"counts": counts, "samples_without_gt": without_gt} if world is not None else {"reason": no_gt}
+    w.path(f"quality/{part}.json").write_text(json.dumps(quality, sort_keys=True) + "\n")
+
+
+def _rigid_flows(flow_entry: Any, part: str, keys: Any) -> dict:
+    """``{key: (H, W, 2) float16}``: the flow entry's rigid flows of one part, one for each of ``keys``;
+    a UserError when it has none."""
+    from jdof_pipe.errors import UserError
+    from jdof_pipe.npzio import load_npz
+
+    path = flow_entry.file(f"rigid/{part}.npz")
+    if not path.is_file():
+        raise UserError(f"{flow_entry.path}: segment mode rigid needs the flow entry's rigid flows (rigid/{part}.npz): "
+                        "build it with flow params source: checkpoint, rigid: true and a kind: train checkpoint")
+    rigids = load_npz(path)
+    missing = sorted(set(keys) - set(rigids))
+    if missing:
+        raise UserError(f"{path}: no rigid flow for sample {missing[0]!r}")
+    return rigids
+
+
+def _quality(ctx: Context) -> dict:
+    """``quality`` (and ``quality_reason`` when there is none) for the summary, from the parts' counts."""
+    from jdof_pipe.segmentation.quality import add_counts, empty_counts, quality_summary
+
+    parts = [json.loads(ctx.entry.file(f"quality/{p}.json").read_text()) for p in ctx.entry.parts()]
+    missing = [q["reason"] for q in parts if "counts" not in q]
+    if missing or not parts:
+        return {"quality": None, "quality_reason": missing[0] if missing else "no parts"}
+    counts = empty_counts()
+    for q in parts:
+        counts = add_counts(counts, q["counts"])
+    return {"quality": {**quality_summary(counts), "samples_without_gt": sum(q["samples_without_gt"] for q in parts)}}
 
 
 def _finalize(ctx: Context, w: PartWriter) -> None:
@@ -71,11 +155,14 @@ def _finalize(ctx: Context, w: PartWriter) -> None:
     w.path("summary.json").write_text(json.dumps({
         "samples": len(dynamic), "regions": len(keys),
         "samples_with_dynamic_regions": sum(c > 0 for c in counts),
-        "mean_dynamic_regions": sum(counts) / max(1, len(counts)), "mode": ctx.params["mode"]}, indent=1) + "\n")
+        "mean_dynamic_regions": sum(counts) / max(1, len(counts)), "mode": ctx.params["mode"],
+        **_quality(ctx)}, indent=1) + "\n")
 
 
 STAGE = Stage(
-    name="segment", version="2", doc="optical-flow-based motion segmentation into label maps + regions.parquet",
-    params=PARAMS, outputs=["labels/*.npz", "regions.parquet", "summary.json"], parts=_parts, run_part=_run_part,
-    finalize=_finalize, inputs={"flow": "flow"}, resources=Resources(cpus=1, mem="4G", time="01:00:00"),
+    name="segment", version="3", doc="optical-flow-based motion segmentation into label maps + regions.parquet",
+    params=PARAMS, outputs=["labels/*.npz", "labels_t1/*.npz", "regions.parquet", "quality/*.json", "summary.json"],
+    parts=_parts, run_part=_run_part,
+    finalize=_finalize, inputs={"flow": "flow"}, key_extra=_key_extra,
+    resources=Resources(cpus=1, mem="4G", time="01:00:00"),
 )

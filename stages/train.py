@@ -46,6 +46,17 @@ PARAMS = {
     "lr_step_epochs": Param(20, int, "every this many epochs all learning rates are multiplied by lr_gamma",
                             minimum=1),
     "lr_gamma": Param(0.1, float, "learning-rate decay factor", minimum=0),
+    "lr_schedule": Param("step", str, "step (the paper: x lr_gamma every lr_step_epochs) or cosine (each lr "
+                         "falls along a half cosine from its start to 0 over the run's epochs, stepped per epoch)",
+                         choices=("step", "cosine")),
+    "ema_decay": Param(0.0, float, "exponential moving average of the three nets' weights, updated every step "
+                       "with this decay (e.g. 0.98); checkpoint.pt and flownet.pt hold the averaged weights, the "
+                       "resume checkpoint both (0 = off, the paper)", minimum=0),
+    "automask": Param(False, bool, "paper method: monodepth2's auto-mask inside every region's L_ph (pixels "
+                      "the unwarped frame matches better, e.g. what moves with the camera, train nothing)"),
+    "dynamic_depth": Param(True, bool, "paper method: the dynamic regions' losses also train the DepthNet "
+                           "(the paper). false: they train the PoseNet only; a region with its own pose fixes "
+                           "its depth only up to scale"),
     "flow_weight": Param(0.1, float, "lambda: weight of L_flow in the DepthNet/PoseNet objective", minimum=0),
     "flow_weight_warmup_epochs": Param(0, int, "lambda ramps linearly from 0 to flow_weight over this many "
                                        "epochs (0 = the paper: constant lambda)", minimum=0),
@@ -67,6 +78,10 @@ PARAMS = {
     "probe_samples": Param(8, int, "loss probe: every loss term on the first N samples of epoch 0 with the "
                            "first masks, by the initial and the final nets (summary.json 'probe'; 0 = off)",
                            minimum=0),
+    "refresh_mode": Param(None, (str, type(None)), "segment mode of the mask refresh (null: the manifest's segment "
+                          "params; rigid: the FlowNet's flow against the rigid flow of the current DepthNet + "
+                          "PoseNet, which needs depth and pose that have learned)",
+                          choices=(None, "paper", "residual", "hybrid", "rigid")),
     "refresh_every": Param(10, int, "refresh the masks from the current FlowNet every N epochs (0 = never)",
                            minimum=0),
     "checkpoint_every": Param(200, int, "work checkpoint every N steps (0 = only at epoch ends)", minimum=0,
@@ -125,7 +140,7 @@ def _finalize(ctx: Context, writer: PartWriter) -> None:
 
 
 STAGE = Stage(
-    name="train", version="4", doc="joint DepthNet/PoseNet/FlowNet training with periodic mask refresh (DDP)",
+    name="train", version="5", doc="joint DepthNet/PoseNet/FlowNet training with periodic mask refresh (DDP)",
     params=PARAMS, outputs=["checkpoint.pt", "flownet.pt", "metrics.csv", "curves.png", "summary.json"],
     parts=lambda ctx: ["model"], run_part=_run_part, finalize=_finalize, inputs=_inputs, validate=_validate,
     key_extra=_key_extra,

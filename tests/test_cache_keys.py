@@ -96,7 +96,7 @@ def test_the_stages_that_draw_random_numbers_are_seeded() -> None:
     # the synthetic world, initial weights and sample order, the evaluations' untrained reference nets
     reg = Registry.from_entry_points()
     assert {n for n in reg.names() if reg.get(n).seeded} == {
-        "synth", "flow-pretrain", "train", "evaluate-depth", "evaluate-flow"}
+        "synth", "flow-pretrain", "train", "train-baseline", "evaluate-depth", "evaluate-flow"}
 
 
 def test_a_new_manifest_seed_builds_a_new_synthetic_world(tmp_path: Path) -> None:

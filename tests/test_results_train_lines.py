@@ -63,3 +63,19 @@ def test_mask_lines_count_each_mask_entrys_dynamic_regions(tmp_path: Path) -> No
     assert lines == ["masks, epochs 0-1: segment first (3 dynamic regions in 3 samples)",
                      "masks, epochs 2-3: segment refreshed (its summary.json is not in the cache)"]
     assert mask_lines(tmp_path, {"0": "first", "1": "other", "2": "first"})[2].startswith("masks, epoch 2: segment first")
+
+
+def test_mask_lines_show_recall_and_precision_on_the_synthetic_world(tmp_path: Path) -> None:
+    base = {"samples": 4, "regions": 9, "samples_with_dynamic_regions": 3, "mean_dynamic_regions": 1.25,
+            "mode": "paper"}
+    quality = {"visible_motion_px": 4.0, "recall": 0.6249, "precision": 0.7051, "recall_all": 0.5}
+    for key, extra in (("synth", {"quality": quality}), ("kitti", {"quality": None, "quality_reason": "no GT"}),
+                       ("still", {"quality": {**quality, "recall": None}})):
+        (tmp_path / "segment" / key).mkdir(parents=True)
+        (tmp_path / "segment" / key / "summary.json").write_text(json.dumps({**base, **extra}))
+    lines = mask_lines(tmp_path, {"0": "synth", "1": "kitti", "2": "still"})
+    assert lines == ["masks, epoch 0: segment synth (5 dynamic regions in 4 samples; recall 0.62 precision 0.71 "
+                     "(>= 4 px))",
+                     "masks, epoch 1: segment kitti (5 dynamic regions in 4 samples)",
+                     "masks, epoch 2: segment still (5 dynamic regions in 4 samples; recall - precision 0.71 "
+                     "(>= 4 px))"]

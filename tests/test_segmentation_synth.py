@@ -1,4 +1,5 @@
-"""Motion segmentation against the synthetic world's exact ground truth (issue 5's acceptance).
+"""Motion segmentation against the synthetic world's exact ground truth (issue 5's acceptance, as
+issue 18 revised it: a regression guard on DIS instead of the 0.6 IoU bar).
 
 A tiny world is built through the real ``synth`` stage with the demo manifest's car and ego
 parameters (fewer drives and frames); the demo manifest's segment mode is scored with
@@ -111,15 +112,15 @@ def test_demo_dis_settings_find_the_cars_the_preset_misses(scores: dict[tuple[st
     assert tuned["hit_rate"] >= 2 * preset["hit_rate"] and tuned["hit_rate"] > 0.2, (tuned, preset)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 5 acceptance not met on DIS: with the demo's DIS settings the mean IoU is ~0.38 (demo "
-    "world; bare medium ~0.10), exact GT ~0.69. What is left are DIS errors of 1.5-3+ px along the "
-    "cars' outlines (smearing, occlusions) and on fast near cars, which open the outlines: by the cars' "
-    "independent motion DIS scores 0.00 / 0.40 / 0.58 at 2-4 / 4-10 / >=10 px (exact GT 0.21 / 0.85 / "
-    "0.84); even exact flow on every pixel visible in both frames, occluded pixels filled in, reaches "
-    "only ~0.63, and the same world rendered at the paper's 1216x352 reaches 0.40 (paper) / 0.55 "
-    "(hybrid, static kept 0.897), so 0.6 needs a practically exact two-frame flow "
-    "(benchmarks/segment_iou.py --by-motion [--size 1216x352 --drives 3])"))
 def test_dis_flow_finds_the_moving_cars(scores: dict[tuple[str, str], Tally]) -> None:
+    # A regression guard at what the demo's DIS settings reach now (paper mode, 416 x 128): ~0.38 on
+    # the demo world, ~0.43 on this 2-drive one. Issue 5 asked for a mean IoU >= 0.6; issue 18
+    # withdrew that bar (bare medium ~0.10, exact GT ~0.69 on the demo world). What is left are DIS
+    # errors of 1.5-3+ px along the cars' outlines (smearing, occlusions) and on fast near cars,
+    # which open the outlines: by the cars' independent motion DIS scores 0.00 / 0.40 / 0.58 at
+    # 2-4 / 4-10 / >=10 px (exact GT 0.21 / 0.85 / 0.84); even exact flow on every pixel visible in
+    # both frames, occluded pixels filled in, reaches only ~0.63, and the same world at the paper's
+    # 1216x352 reaches 0.40 (paper) / 0.55 (hybrid), so 0.6 needs a practically exact two-frame
+    # flow (benchmarks/segment_iou.py --by-motion [--size 1216x352 --drives 3]).
     s = scores[("dis", "configured")].summary()
-    assert s["mean_iou"] >= 0.6, s
+    assert s["mean_iou"] >= 0.38, s

@@ -67,12 +67,26 @@ def train_lines(summary: dict[str, Any]) -> list[str]:
     return lines
 
 
+def quality_text(seg: dict[str, Any]) -> str:
+    """``"; recall 0.62 precision 0.71 (>= 4 px)"`` from a segment summary's ``quality`` block
+    (the synthetic world's GT; ``-`` for a ratio over no pixels), ``""`` where it has none."""
+    q = seg.get("quality")
+    if not isinstance(q, dict):
+        return ""
+
+    def ratio(v: Any) -> str:
+        return f"{v:.2f}" if isinstance(v, (int, float)) else "-"
+    return (f"; recall {ratio(q.get('recall'))} precision {ratio(q.get('precision'))} "
+            f"(>= {q.get('visible_motion_px', 4.0):g} px)")
+
+
 def mask_lines(cache_root: Path, mask_entries: dict[str, str]) -> list[str]:
     """One line per run of epochs that trained on the same mask entry (``summary.json``
     ``mask_entries``: ``{epoch: segment key}``): its dynamic regions and samples, from the segment
     entry's own ``summary.json`` (every sample has one primary region, so dynamic = regions -
-    samples). A refresh whose masks hold no dynamic region shows as 0: the method then trains every
-    sample as one static region."""
+    samples), and on the synthetic world the masks' recall and precision (:func:`quality_text`). A
+    refresh whose masks hold no dynamic region shows as 0: the method then trains every sample as
+    one static region."""
     runs: list[tuple[int, int, str]] = []
     for epoch, key in sorted(((int(e), k) for e, k in mask_entries.items())):
         if runs and runs[-1][2] == key and runs[-1][1] == epoch - 1:
@@ -85,6 +99,7 @@ def mask_lines(cache_root: Path, mask_entries: dict[str, str]) -> list[str]:
         try:
             seg = json.loads(Entry(Path(cache_root), "segment", key).file("summary.json").read_text())
             counts = f"{seg['regions'] - seg['samples']} dynamic regions in {seg['samples']} samples"
+            counts += quality_text(seg)
         except (OSError, ValueError, KeyError, TypeError):
             counts = "its summary.json is not in the cache"
         lines.append(f"masks, {epochs}: segment {key} ({counts})")

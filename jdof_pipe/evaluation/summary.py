@@ -43,7 +43,7 @@ def beats(summary: Mapping[str, Mapping[str, Any]], better: str, worse: str) -> 
     return {k: (a[k] > b[k]) if k in HIGHER_IS_BETTER else (a[k] < b[k]) for k in DEPTH_KEYS}
 
 
-DEPTH_REFERENCES = ("untrained", "constant")  # the rows the trained net is compared with
+DEPTH_REFERENCES = ("untrained", "constant", "monodepth2")  # the rows the trained net is compared with
 
 
 def comparisons(summary: Mapping[str, Mapping[str, Any]]) -> dict[str, dict[str, bool]]:

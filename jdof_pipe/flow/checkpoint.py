@@ -9,13 +9,14 @@ brought to the input's resolution and to full-resolution pixels with ``resize_fl
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import torch
 
 from jdof_pipe.checkpoint import load_flownet
 from jdof_pipe.errors import UserError
+from jdof_pipe.flow.batches import check_frames, frame_batches
 from jdof_pipe.flow.device import resolve_device
 from jdof_pipe.geometry.flow import resize_flow
 
@@ -58,40 +59,18 @@ class CheckpointFlow:
 
         Consecutive samples of one size go through the net together, ``batch_size`` at a time.
         """
-        if batch_size < 1:
-            raise UserError(f"batch_size must be >= 1, got {batch_size}")
         out: dict[str, np.ndarray] = {}
-        keys: list[str] = []
-        curs: list[np.ndarray] = []
-        nxts: list[np.ndarray] = []
-
-        def flush() -> None:
-            flows = self.flow_batch(np.stack(curs), np.stack(nxts))
-            out.update(zip(keys, flows))
-            for buf in (keys, curs, nxts):
-                buf.clear()
-
-        for s in samples:
-            key = str(s["key"])
-            self._check(s["cur"], s["next"], key)
-            if key in out or key in keys:
-                raise UserError(f"sample {key!r}: duplicate key")
-            if curs and (len(curs) == batch_size or curs[0].shape != s["cur"].shape):
-                flush()
-            keys.append(key)
-            curs.append(s["cur"])
-            nxts.append(s["next"])
-        if curs:
-            flush()
+        for batch in frame_batches(samples, batch_size, self.check_sample):
+            out.update(zip((str(s["key"]) for s in batch), self.flow_samples(batch)))
         return out
 
+    def flow_samples(self, batch: Sequence[Mapping[str, Any]]) -> np.ndarray:
+        """``(B, H, W, 2)`` float32 flows of checked samples of one size (``cur``, ``next``)."""
+        return self.flow_batch(np.stack([s["cur"] for s in batch]), np.stack([s["next"] for s in batch]))
+
+    def check_sample(self, sample: Mapping[str, Any]) -> None:
+        """UserError unless the sample's ``cur`` and ``next`` are (H, W, 3) uint8 RGB frames this net takes."""
+        self._check(sample["cur"], sample["next"], str(sample["key"]))
+
     def _check(self, cur: Any, nxt: Any, key: str) -> None:
-        for name, a in (("cur", cur), ("next", nxt)):
-            if not isinstance(a, np.ndarray) or a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
-                desc = f"{a.dtype} {a.shape}" if isinstance(a, np.ndarray) else type(a).__name__
-                raise UserError(f"sample {key!r}: frame {name} must be (H, W, 3) uint8 RGB, got {desc}")
-        if cur.shape != nxt.shape:
-            raise UserError(f"sample {key!r}: frames differ in size ({cur.shape} vs {nxt.shape})")
-        if min(cur.shape[:2]) < self.min_size:
-            raise UserError(f"sample {key!r}: frames of {cur.shape[1]}x{cur.shape[0]} are too small for "
-                            f"{self.path} (at least {self.min_size} px per side)")
+        check_frames(cur, nxt, key, self.min_size, self.path)

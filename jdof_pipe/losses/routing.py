@@ -31,13 +31,19 @@ from jdof_pipe.models.joint import JointOutputs
 @dataclass(frozen=True)
 class JointLossConfig:
     """alpha of L_pe, lambda (flow_weight), optional disparity smoothness (the paper uses none;
-    weighted ``w / 2**s`` per scale as monodepth2) and the depth range of ``disp_to_depth``."""
+    weighted ``w / 2**s`` per scale as monodepth2) and the depth range of ``disp_to_depth``.
+    ``automask``: monodepth2's auto-mask inside every region's L_ph (the paper has none).
+    ``dynamic_depth``: False = the DepthNet gets no gradient from the dynamic regions (1..k): a
+    region with its own pose fixes its depth only up to scale, so its loss trains the PoseNet and
+    leaves the depth of moving objects to what the DepthNet learns from static scenes."""
 
     alpha: float = ALPHA
     flow_weight: float = 0.1
     smoothness_weight: float = 0.0
     min_depth: float = 0.1
     max_depth: float = 100.0
+    automask: bool = False
+    dynamic_depth: bool = True
 
 
 @dataclass
@@ -50,6 +56,12 @@ class Objectives:
     depth: Tensor
     synth_flow: Tensor
     terms: dict[str, float] = field(default_factory=dict)
+
+
+def _static_only(depth: Tensor, regions: RegionBatch) -> Tensor:
+    """``depth (N, 1, H, W)`` with the gradient of the dynamic items (region > 0) cut."""
+    dynamic = (regions.region_index > 0).view(-1, 1, 1, 1)
+    return torch.where(dynamic, depth.detach(), depth)
 
 
 def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: Tensor,
@@ -79,8 +91,10 @@ def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: 
         up_t1 = F.interpolate(d_t1, size=(h, w), mode="bilinear", align_corners=False)
         _, depth_t = disp_to_depth(up_t, config.min_depth, config.max_depth)
         _, depth_t1 = disp_to_depth(up_t1, config.min_depth, config.max_depth)
+        if not config.dynamic_depth:
+            depth_t, depth_t1 = _static_only(depth_t, regions), _static_only(depth_t1, regions)
         per_item = region_photometric_loss(ft, ft1, depth_t, depth_t1, T_fwd, T_bwd, Kn,
-                                           regions.masks_t, regions.masks_t1, config.alpha)
+                                           regions.masks_t, regions.masks_t1, config.alpha, config.automask)
         ph_terms.append(sum_over_regions(per_item, idx, b).mean())
         synth = synthesize_flow(depth_t, T_fwd, Kn, regions.masks_t, idx, b)
         fl_terms.append(flow_epe_loss(synth, target, valid))

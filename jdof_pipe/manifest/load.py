@@ -190,8 +190,21 @@ def load_manifest(path: str | Path, registry: Any, cache_root: str | Path | None
     for name in stage_params:
         stage = registry.get(name)
         if stage.validate is not None:
-            stage.validate(resolve_params_raw(stage, stage_params[name]), manifest)
+            stage.validate(resolve_params_raw(stage, stage_overrides(stage, stage_params)), manifest)
     return manifest
+
+
+def stage_overrides(stage: Any, stage_params: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """The manifest's values for ``stage``: its own section, on top of the section of the stage it
+    takes its params from (``Stage.params_from``, e.g. ``train-baseline`` from ``train``: the same
+    budget), less the keys it does not inherit (``Stage.not_inherited``)."""
+    out: dict[str, Any] = {}
+    source = getattr(stage, "params_from", None)
+    if source:
+        skip = set(getattr(stage, "not_inherited", ()))
+        out.update({k: v for k, v in stage_params.get(source, {}).items() if k in stage.params and k not in skip})
+    out.update(stage_params.get(stage.name, {}))
+    return out
 
 
 def resolve_params_raw(stage: Any, overrides: Mapping[str, Any]) -> dict[str, Any]:

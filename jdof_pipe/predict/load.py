@@ -2,8 +2,9 @@
 
 A train checkpoint holds ``config`` (a ``ModelConfig`` dict) and ``models: {depth, pose, flow}``
 state dicts (:mod:`jdof_pipe.train.checkpointing`). :func:`load_depthnet` is the DepthNet analogue
-of :func:`jdof_pipe.checkpoint.load_flownet`; :func:`untrained_nets` builds the nets a training run
-with the same config and seed starts from (the "beats an untrained network" baseline).
+of :func:`jdof_pipe.checkpoint.load_flownet`, :func:`load_depth_pose` gives the DepthNet and the
+PoseNet (the rigid flow of :mod:`jdof_pipe.flow.rigid`); :func:`untrained_nets` builds the nets a
+training run with the same config and seed starts from (the "beats an untrained network" baseline).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import torch
 
 from jdof_pipe.checkpoint import load_checkpoint
 from jdof_pipe.errors import UserError
-from jdof_pipe.models import DepthNet, FlowNet, JointNets, ModelConfig
+from jdof_pipe.models import DepthNet, FlowNet, JointNets, ModelConfig, PoseNet
 
 
 @dataclass
@@ -53,21 +54,39 @@ def _input_size(ck: dict[str, Any], path: Path) -> tuple[int, int] | None:
     return int(size[0]), int(size[1])
 
 
+def _net(ck: dict[str, Any], cfg: ModelConfig, name: str, path: Path, device: str | torch.device) -> torch.nn.Module:
+    """The ``models[name]`` net of a loaded train checkpoint, built from ``cfg``, eval mode, frozen."""
+    models = ck["models"]
+    if not isinstance(models, dict) or name not in models:
+        raise UserError(f"{path}: checkpoint has no {name!r} weights under 'models'")
+    if name == "pose":
+        net: torch.nn.Module = PoseNet(cfg.pose.widths, cfg.pose.head_width)
+    else:
+        net = (DepthNet if name == "depth" else FlowNet)(getattr(cfg, name).widths, cfg.num_scales)
+    _load_state(net, models[name], path, name)
+    return net.to(device).eval().requires_grad_(False)
+
+
 def load_nets(path: str | Path, device: str | torch.device = "cpu") -> LoadedNets:
     """DepthNet + FlowNet of a ``kind: train`` checkpoint; a wrong kind or architecture is a UserError."""
     path = Path(path)
     ck = load_checkpoint(path, kind="train")
     cfg = _config(ck, path)
-    models = ck["models"]
-    nets = {}
-    for name, cls in (("depth", DepthNet), ("flow", FlowNet)):
-        if not isinstance(models, dict) or name not in models:
-            raise UserError(f"{path}: checkpoint has no {name!r} weights under 'models'")
-        widths = getattr(cfg, name).widths
-        net = cls(widths, cfg.num_scales)
-        _load_state(net, models[name], path, name)
-        nets[name] = net.to(device).eval().requires_grad_(False)
-    return LoadedNets(nets["depth"], nets["flow"], cfg, _input_size(ck, path))
+    depth, flow = (_net(ck, cfg, name, path, device) for name in ("depth", "flow"))
+    return LoadedNets(depth, flow, cfg, _input_size(ck, path))  # type: ignore[arg-type]
+
+
+def load_depth_pose(path: str | Path, device: str | torch.device = "cpu") -> tuple[DepthNet, PoseNet, ModelConfig]:
+    """DepthNet and PoseNet (eval mode, frozen) of a ``kind: train`` checkpoint and its config; another
+    kind (e.g. a FlowNet-only ``flownet`` checkpoint) or architecture is a UserError naming the file."""
+    path = Path(path)
+    ck = load_checkpoint(path)
+    if ck["kind"] != "train":
+        raise UserError(f"{path}: a {ck['kind']!r} checkpoint holds no DepthNet and PoseNet (a 'train' "
+                        "checkpoint does)")
+    cfg = _config(ck, path)
+    depth, pose = (_net(ck, cfg, name, path, device) for name in ("depth", "pose"))
+    return depth, pose, cfg  # type: ignore[return-value]
 
 
 def load_depthnet(path: str | Path, device: str | torch.device = "cpu") -> tuple[DepthNet, ModelConfig]:

@@ -20,25 +20,19 @@ paper's size, per pixel below about 900 px width; not the mean-filtered flow, wh
 would smear a moving object's residual over its surroundings). A pixel is moving when its
 residual exceeds both ``threshold`` px and ``ratio`` times its parallax ``|x' - h|``: flow errors grow with the displacement (near road, low texture), and the
 relative test asks for a direction at least ``asin(ratio)`` off the epipolar line (24 degrees for
-0.4) or a motion towards the focus of expansion (ratio 1). A 5x5 majority vote (median filter of
-the decisions) removes speckle and keeps outlines where they are. Then 8-connected moving
-components and the static components are labelled, regions under the minimum area are dropped into their
-neighbours, then every static component becomes label 0 (one rigid motion, connected or not) and
-the moving ones 1..k by decreasing area.
+0.4) or a motion towards the focus of expansion (ratio 1). The decisions become regions as in
+:mod:`.moving`: a 5x5 majority vote, closing, 8-connected moving and static components, regions
+under the minimum area dropped into their neighbours, every static component label 0 (one rigid
+motion, connected or not) and the moving ones 1..k by decreasing area.
 """
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from jdof_pipe.segmentation.egomotion import EgoMotion, fit_egomotion, guess_intrinsics
-from jdof_pipe.segmentation.fill import UNLABELLED, fill_unlabelled
-from jdof_pipe.segmentation.regions import (MAX_REGIONS, areas, components, drop_small, sort_by_area,
-                                            upsample)
+from jdof_pipe.segmentation.moving import grid_mean, moving_labels
 from jdof_pipe.segmentation.smooth import smooth_flow
-
-VOTE = 5  # majority filter (on the labelling grid) over the per-pixel moving / static decisions
 
 
 def residual_field(flow: np.ndarray, ego: EgoMotion, offset: float = 0.0,
@@ -83,23 +77,6 @@ def segment_residual(flow: np.ndarray, min_area: float, K: np.ndarray | None = N
     K = guess_intrinsics(h, w) if K is None else np.asarray(K, np.float64)
     smoothed = smooth_flow(flow, kernels)
     ego = fit_egomotion(smoothed, K)
-    ph, pw = -h % block, -w % block
-    padded = cv2.copyMakeBorder(flow, 0, ph, 0, pw, cv2.BORDER_REPLICATE) if ph or pw else flow
-    coarse = cv2.resize(padded, ((w + pw) // block, (h + ph) // block), interpolation=cv2.INTER_AREA)
-    res, parallax = residual_field(coarse, ego, offset=(block - 1) / 2.0, scale=float(block))
-    moving = ((res > threshold) & (res > np.float32(ratio) * parallax)).astype(np.uint8) * np.uint8(255)
-    moving = cv2.medianBlur(moving, VOTE)
-    r = int(round(bridge / (2 * block)))
-    if r > 0:  # close small gaps inside a moving object (dark windows, flat panels)
-        moving = cv2.morphologyEx(moving, cv2.MORPH_CLOSE, cv2.getStructuringElement(
-            cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)), borderType=cv2.BORDER_REPLICATE)
-    half = MAX_REGIONS // 2
-    static_lab = components(cv2.bitwise_not(moving), max_regions=half)
-    moving_lab = components(moving, max_regions=MAX_REGIONS - half)
-    lab = static_lab.copy()
-    is_moving = moving_lab != UNLABELLED
-    lab[is_moving] = moving_lab[is_moving] + half  # static 0..126, moving 127..254
-    lab = fill_unlabelled(lab)  # components beyond the caps
-    lab, area = drop_small(lab, areas(lab), min_area / block**2)
-    lab, cropped = upsample(sort_by_area(lab, area, primary=np.arange(256) < half), block, (h, w))
-    return sort_by_area(lab, areas(lab), primary=np.arange(256) == 0) if cropped else lab
+    res, parallax = residual_field(grid_mean(flow, block), ego, offset=(block - 1) / 2.0, scale=float(block))
+    moving = (res > threshold) & (res > np.float32(ratio) * parallax)
+    return moving_labels(moving, min_area, bridge, block, (h, w))

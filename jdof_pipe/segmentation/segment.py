@@ -15,9 +15,13 @@ cannot see.
 ``mode="hybrid"`` is the union (:mod:`.hybrid`): the paper's regions plus the residual mode's
 moving regions where the paper saw nothing.
 
+``mode="rigid"`` compares the flow with a given rigid flow (``rigid=``: the flow the current depth
+and pose give a static scene, :mod:`.rigid`): what disagrees by more than ``rigid_px`` and
+``rigid_ratio`` times the rigid flow is moving.
+
 Sizes: the minimum area is given in px at the paper's 352 x 1216 and scaled by the image area;
-the mean-filter kernels, the bridged outline gap and the labelling block are given in px at the
-paper's width 1216 and scaled by ``W / 1216`` (:mod:`.scale`: at 416 px the kernels are 1, 1, 3
+the mean-filter kernels, the bridged outline gap, the labelling block and ``rigid_px`` are given in
+px at the paper's width 1216 and scaled by ``W / 1216`` (:mod:`.scale`: at 416 px the kernels are 1, 1, 3
 and labelling is per pixel), so the edge threshold in px/px means the same at every size.
 """
 
@@ -29,13 +33,16 @@ import numpy as np
 from jdof_pipe.errors import UserError
 from jdof_pipe.segmentation.edges import core_mask
 from jdof_pipe.segmentation.regions import label_regions
+from jdof_pipe.segmentation.rigid import PX as RIGID_PX
+from jdof_pipe.segmentation.rigid import RATIO as RIGID_RATIO
+from jdof_pipe.segmentation.rigid import segment_rigid
 from jdof_pipe.segmentation.scale import scale_block, scale_kernels, width_scale
 from jdof_pipe.segmentation.smooth import PAPER_KERNELS, smooth_flow
 from jdof_pipe.segmentation.workspace import workspace
 
 REFERENCE_SHAPE = (352, 1216)
 PAPER_MIN_AREA = 3000
-MODES = ("paper", "residual", "hybrid")
+MODES = ("paper", "residual", "hybrid", "rigid")
 
 
 def effective_min_area(shape: tuple[int, ...], min_area: float | None = None) -> float:
@@ -55,28 +62,45 @@ def _check(flow: np.ndarray, mode: str, min_area: float | None, threshold: float
         raise UserError(f"segment_motion: threshold must be > 0 px/px, got {threshold}")
     if min_area is not None and not min_area >= 0:
         raise UserError(f"segment_motion: min_area must be >= 0 px, got {min_area}")
+    return _finite(flow, "flow")
+
+
+def _finite(flow: np.ndarray, name: str) -> np.ndarray:
     flow = np.ascontiguousarray(flow, dtype=np.float32)
     if not np.isfinite(cv2.sumElems(flow)[:2]).all():  # one SIMD pass; NaN or inf anywhere shows
-        raise UserError("segment_motion: flow has NaN or infinite values")
+        raise UserError(f"segment_motion: {name} has NaN or infinite values")
     return flow
+
+
+def _check_rigid(rigid: np.ndarray | None, shape: tuple[int, ...], px: float, ratio: float) -> np.ndarray:
+    if rigid is None:
+        raise UserError("segment_motion: mode 'rigid' needs the rigid flow of the depth and pose (rigid=, (H, W, 2))")
+    if not isinstance(rigid, np.ndarray) or rigid.shape != shape:
+        raise UserError(f"segment_motion: rigid must be an array of the flow's shape {shape}, got "
+                        f"{getattr(rigid, 'shape', type(rigid).__name__)}")
+    if not (px >= 0 and ratio >= 0):
+        raise UserError(f"segment_motion: rigid_px and rigid_ratio must be >= 0, got {px} and {ratio}")
+    return _finite(rigid, "rigid flow")
 
 
 def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None = None,
                    threshold: float = 0.5, *, kernels: tuple[int, ...] = PAPER_KERNELS,
                    bridge: float = 8.0, block: int = 2, K: np.ndarray | None = None,
                    residual_threshold: float = 1.0, residual_ratio: float = 0.4,
+                   rigid: np.ndarray | None = None, rigid_px: float = RIGID_PX, rigid_ratio: float = RIGID_RATIO,
                    scale: float | None = None) -> np.ndarray:
     """Segment a flow field into motion regions.
 
     flow: ``(H, W, 2)`` float32, (u, v) in px. Returns ``(H, W)`` uint8 labels 0..k (k <= 254),
     1..k by decreasing area. Label 0 is the primary (static) region: in ``paper`` mode the largest
     region, in ``residual`` mode every pixel the fitted ego-motion explains (connected or not), in
-    ``hybrid`` mode the paper's, less the residual moving regions added.
+    ``hybrid`` mode the paper's, less the residual moving regions added, in ``rigid`` mode every
+    pixel the rigid flow explains.
     Every pixel has a label: outline pixels join their nearest region, regions under the minimum
     area merge into the neighbour they share the longest border with.
 
-    mode: ``"paper"``, ``"residual"`` or ``"hybrid"`` (module docstring). min_area: px at 352 x 1216,
-    None = 3000, scaled by ``H * W / (352 * 1216)``. threshold: flow-gradient threshold in px/px
+    mode: ``"paper"``, ``"residual"``, ``"hybrid"`` or ``"rigid"`` (module docstring). min_area: px
+    at 352 x 1216, None = 3000, scaled by ``H * W / (352 * 1216)``. threshold: flow-gradient threshold in px/px
     (3x3 Sobel / 8) in ``paper`` mode. kernels: the mean-filter sizes, bridge: outline gaps up to
     about this many px are closed, block: the labelling grid (2 = 2x2 blocks; 1 = per pixel), all
     three in px of a 1216 px wide image, scaled by ``scale`` (None = ``W / 1216``; 1 = use them
@@ -84,11 +108,17 @@ def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None
     intrinsics at this resolution for ``residual`` mode (None: a KITTI-like guess from the size).
     residual_threshold, residual_ratio: ``residual`` mode calls a pixel moving when the flow no
     static point explains exceeds this many px and this fraction of the rotation-free flow.
+    rigid: ``(H, W, 2)`` float32 rigid flow t -> t+1 (px) for ``rigid`` mode; rigid_px (px of a 1216
+    px wide image, scaled like ``bridge``), rigid_ratio: ``rigid`` mode calls a pixel moving when
+    ``|flow - rigid| > max(rigid_px, rigid_ratio * |rigid|)``.
     """
     flow = _check(flow, mode, min_area, threshold)
     area = effective_min_area(flow.shape, min_area)
     s = width_scale(flow.shape[1]) if scale is None else float(scale)
     kernels, bridge, block = scale_kernels(tuple(kernels), s), bridge * s, scale_block(block, s)
+    if mode == "rigid":
+        rigid = _check_rigid(rigid, flow.shape, rigid_px, rigid_ratio)
+        return segment_rigid(flow, rigid, area, px=rigid_px * s, ratio=rigid_ratio, bridge=bridge, block=block)
     if mode != "paper":
         from jdof_pipe.segmentation.residual import segment_residual
 

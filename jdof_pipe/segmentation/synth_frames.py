@@ -61,21 +61,45 @@ def rect_intrinsics(calib: Path, camera: int = 2) -> np.ndarray:
     raise UserError(f"{calib}: no {key} line")
 
 
+@dataclass(frozen=True)
+class DriveGT:
+    """What every frame of one drive shares: its folder, ``K`` ``(3, 3)``, the moving car ids,
+    id -> kind, and the camera poses t -> t+1 ``(F - 1, 3, 4)``."""
+
+    path: Path
+    K: np.ndarray
+    moving: frozenset[int]
+    kinds: dict[int, str]
+    poses: np.ndarray
+
+
+def drive_gt(drive: Path) -> DriveGT:
+    """Read one drive folder's calibration, ``gt/objects.json`` and ``gt/poses.txt``."""
+    objects = json.loads((drive / "gt/objects.json").read_text(encoding="utf-8"))
+    return DriveGT(path=drive, K=rect_intrinsics(drive.parent / "calib_cam_to_cam.txt"),
+                   moving=frozenset(int(o["id"]) for o in objects if o["moving"]),
+                   kinds={int(o["id"]): str(o["kind"]) for o in objects},
+                   poses=np.loadtxt(drive / "gt/poses.txt", ndmin=2).reshape(-1, 3, 4))
+
+
+def read_frame(d: DriveGT, t: int) -> SynthFrame:
+    """Frame ``t`` of the drive (``0 <= t < len(d.poses)``: it has a successor)."""
+    if not 0 <= t < len(d.poses):
+        raise UserError(f"{d.path}: frame {t} has no ground truth t -> t+1 (frames 0..{len(d.poses) - 1})")
+    drive, name = d.path, f"{t:010d}.png"
+    flow, valid = read_flow_dense(drive / "gt/flow" / name)
+    T = np.eye(4)
+    T[:3] = d.poses[t]
+    return SynthFrame(
+        drive=drive.name, t=t, rgb=read_rgb(drive / "image_02/data" / name),
+        rgb_next=read_rgb(drive / f"image_02/data/{t + 1:010d}.png"), flow=flow, valid=valid,
+        obj=cv2.imread(str(drive / "gt/obj" / name), cv2.IMREAD_UNCHANGED), moving=d.moving, kinds=d.kinds,
+        depth=read_depth_png(drive / "proj_depth/groundtruth/image_02" / name), T=T, K=d.K)
+
+
 def synth_frames(root: Path, drives: int | None = None) -> Iterator[SynthFrame]:
     """Every frame with a successor of the first ``drives`` drives (None = all) under ``root``."""
     for drive in sorted(Path(root).glob("*/*_sync"))[:drives]:
-        K = rect_intrinsics(drive.parent / "calib_cam_to_cam.txt")
-        objects = json.loads((drive / "gt/objects.json").read_text(encoding="utf-8"))
-        moving = frozenset(int(o["id"]) for o in objects if o["moving"])
-        kinds = {int(o["id"]): str(o["kind"]) for o in objects}
-        poses = np.loadtxt(drive / "gt/poses.txt", ndmin=2).reshape(-1, 3, 4)
-        for t in range(len(poses)):
-            name = f"{t:010d}.png"
-            flow, valid = read_flow_dense(drive / "gt/flow" / name)
-            T = np.eye(4)
-            T[:3] = poses[t]
-            yield SynthFrame(
-                drive=drive.name, t=t, rgb=read_rgb(drive / "image_02/data" / name),
-                rgb_next=read_rgb(drive / f"image_02/data/{t + 1:010d}.png"), flow=flow, valid=valid,
-                obj=cv2.imread(str(drive / "gt/obj" / name), cv2.IMREAD_UNCHANGED), moving=moving, kinds=kinds,
-                depth=read_depth_png(drive / "proj_depth/groundtruth/image_02" / name), T=T, K=K)
+        d = drive_gt(drive)
+        for t in range(len(d.poses)):
+            yield read_frame(d, t)

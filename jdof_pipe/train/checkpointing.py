@@ -19,6 +19,7 @@ from jdof_pipe.checkpoint import config_to_dict, load_checkpoint, save_checkpoin
 from jdof_pipe.errors import UserError
 from jdof_pipe.models import JointNets
 from jdof_pipe.train.config import TrainConfig
+from jdof_pipe.train.ema import WeightAverage
 from jdof_pipe.train.state import TrainState
 
 WORK_NAME = "last.pt"
@@ -33,9 +34,11 @@ def _cpu_optim(state: dict[str, Any]) -> dict[str, Any]:
 
 
 def train_payload(nets: JointNets, optims: dict, scheds: dict, state: TrainState,
-                  rng_states: list[dict[str, Any]], cfg: TrainConfig) -> dict[str, Any]:
-    """The ``kind: train`` payload (tensors on the CPU). ``rng_states``: one per rank."""
-    return {
+                  rng_states: list[dict[str, Any]], cfg: TrainConfig,
+                  ema: WeightAverage | None = None) -> dict[str, Any]:
+    """The ``kind: train`` payload (tensors on the CPU). ``rng_states``: one per rank. With a
+    weight average, ``ema`` holds its weights (a resume continues it)."""
+    payload = {
         "config": config_to_dict(cfg.models),
         "method": cfg.method,
         "models": {n: _cpu(getattr(nets, n).state_dict()) for n in ("depth", "pose", "flow")},
@@ -44,6 +47,19 @@ def train_payload(nets: JointNets, optims: dict, scheds: dict, state: TrainState
         "rng": rng_states,
         "state": state.to_dict(),
     }
+    if ema is not None:
+        payload["ema"] = ema.state_dict()
+    return payload
+
+
+def final_payload(payload: dict[str, Any]) -> dict[str, Any]:
+    """What ``checkpoint.pt`` holds: the payload with the averaged weights (if any) as ``models``,
+    which every reader of a train checkpoint loads, and the raw ones as ``raw_models``."""
+    if "ema" not in payload:
+        return payload
+    out = {k: v for k, v in payload.items() if k != "ema"}
+    out["raw_models"], out["models"] = payload["models"], payload["ema"]
+    return out
 
 
 def save_work(work: Path, payload: dict[str, Any]) -> Path:
@@ -61,8 +77,10 @@ def load_work(work: Path) -> dict[str, Any] | None:
     return load_checkpoint(path, kind="train")
 
 
-def restore(payload: dict[str, Any], nets: JointNets, optims: dict, scheds: dict, where: Path) -> TrainState:
-    """Load weights, optimiser and scheduler states into the given objects; returns the state.
+def restore(payload: dict[str, Any], nets: JointNets, optims: dict, scheds: dict, where: Path,
+            ema: WeightAverage | None = None) -> TrainState:
+    """Load weights, optimiser and scheduler states (and the weight average) into the given
+    objects; returns the state.
 
     A checkpoint the current code cannot load (another architecture) is a UserError naming it."""
     try:
@@ -70,6 +88,8 @@ def restore(payload: dict[str, Any], nets: JointNets, optims: dict, scheds: dict
             getattr(nets, n).load_state_dict(payload["models"][n])
             optims[n].load_state_dict(payload["optimizers"][n])
             scheds[n].load_state_dict(payload["schedulers"][n])
+        if ema is not None:
+            ema.load_state_dict(payload["ema"])
         return TrainState.from_dict(payload["state"])
     except (KeyError, RuntimeError, ValueError, TypeError) as exc:
         raise UserError(f"{where}: cannot resume from this checkpoint ({type(exc).__name__}: "

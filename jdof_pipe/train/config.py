@@ -44,6 +44,11 @@ class TrainConfig:
     max_regions: int | None = None
     probe_samples: int = 0
     depth_hold_steps: int = 0
+    lr_schedule: str = "step"
+    ema_decay: float = 0.0
+    automask: bool = False
+    dynamic_depth: bool = True
+    refresh_mode: str | None = None
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], where: str = "stages.train.params") -> TrainConfig:
@@ -73,6 +78,11 @@ class TrainConfig:
             max_regions=None if params.get("max_regions") is None else int(params["max_regions"]),
             probe_samples=int(params.get("probe_samples", 0)),
             depth_hold_steps=int(params.get("depth_hold_steps", 0)),
+            lr_schedule=str(params.get("lr_schedule", "step")),
+            ema_decay=float(params.get("ema_decay", 0.0)),
+            automask=bool(params.get("automask", False)),
+            dynamic_depth=bool(params.get("dynamic_depth", True)),
+            refresh_mode=params.get("refresh_mode"),
         )
 
     @property
@@ -112,4 +122,5 @@ class TrainConfig:
         """The loss settings; ``epoch`` (fractional) applies the lambda warm-up, None = full lambda."""
         weight = self.flow_weight if epoch is None else self.flow_weight_at(epoch)
         return JointLossConfig(flow_weight=weight, smoothness_weight=self.smoothness_weight,
-                               min_depth=self.models.min_depth, max_depth=self.models.max_depth)
+                               min_depth=self.models.min_depth, max_depth=self.models.max_depth,
+                               automask=self.automask, dynamic_depth=self.dynamic_depth)

@@ -13,6 +13,7 @@ from tqdm import tqdm
 from jdof_pipe.train.batch import to_device
 from jdof_pipe.train.config import TrainConfig
 from jdof_pipe.train.ddp import DistEnv, autocast, mean_over_ranks
+from jdof_pipe.train.ema import WeightAverage
 from jdof_pipe.train.metrics_log import MetricsLog
 from jdof_pipe.train.nets import TrainNets
 from jdof_pipe.train.optim import learning_rates
@@ -29,7 +30,7 @@ class Trainer:
     """What every step needs. ``checkpoint()`` saves a work checkpoint at the current state (a
     collective under DDP: every rank calls it at the same step); ``stop_if_preempted()``, called
     by every rank after each step but an epoch's last, checkpoints and raises ``Preempted`` when any
-    rank got the preemption signal."""
+    rank got the preemption signal. ``ema``: the weight average updated after every step."""
 
     cfg: TrainConfig
     env: DistEnv
@@ -39,6 +40,7 @@ class Trainer:
     log: MetricsLog | None
     checkpoint: Callable[[], None]
     stop_if_preempted: Callable[[], None] = _never_preempted
+    ema: WeightAverage | None = None
 
 
 def run_epoch(tr: Trainer, batches: Iterable[dict], total_steps: int, num_samples: int) -> list[dict]:
@@ -62,6 +64,8 @@ def run_epoch(tr: Trainer, batches: Iterable[dict], total_steps: int, num_sample
             t1 = time.perf_counter()
             terms = train_step(tr.nets, tr.optims, batch, cfg, autocast(env), st.epoch + k / max(1, total_steps),
                                step=st.step)
+            if tr.ema is not None:
+                tr.ema.update(tr.nets.raw)
             t2 = time.perf_counter()
             st.step += 1
             st.consumed = min(num_samples, (k + 1) * cfg.batch_size)

@@ -18,9 +18,10 @@ from jdof_pipe.errors import UserError
 from jdof_pipe.models import JointNets
 from jdof_pipe.stage import Context, PartWriter
 from jdof_pipe.train import preempt
-from jdof_pipe.train.checkpointing import WORK_NAME, load_work, restore, save_work, train_payload
+from jdof_pipe.train.checkpointing import WORK_NAME, final_payload, load_work, restore, save_work, train_payload
 from jdof_pipe.train.config import TrainConfig
 from jdof_pipe.train.ddp import DistEnv, barrier, gather_objects, init_distributed, place, shutdown, wrap
+from jdof_pipe.train.ema import maybe_average
 from jdof_pipe.train.epoch import Trainer, run_epoch
 from jdof_pipe.train.init_weights import init_path, load_init_flownet, load_init_weights
 from jdof_pipe.train.malloc import keep_freed_memory
@@ -76,14 +77,16 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
     masks_in = ctx.inputs.get("masks") if cfg.uses_masks else None
     state = TrainState(mask_key=masks_in.key if masks_in is not None else None)
     payload = load_work(work)
+    if payload is None:
+        _init_weights(ctx, nets)
+    ema = maybe_average(nets, cfg.ema_decay)  # starts from the initial weights
     if payload is not None:
-        state = restore(payload, nets, optims, scheds, work / WORK_NAME)
+        state = restore(payload, nets, optims, scheds, work / WORK_NAME, ema)
         if len(payload["rng"]) != env.world_size:
             raise UserError(f"{work / WORK_NAME}: saved by {len(payload['rng'])} ranks, this run has "
                             f"{env.world_size}; resume with the same number of processes")
         restore_rng(payload["rng"][env.rank])
     else:
-        _init_weights(ctx, nets)
         seed_all(seed + 1000003 * env.rank)  # per-rank random streams from here on
     tnets = wrap(nets, env)
     log = MetricsLog(work / "metrics.csv", keep=state.metrics_rows, tensorboard=work / "tb") if env.is_main else None
@@ -105,7 +108,7 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
         if log is not None:
             log.sync()
             state.metrics_rows = log.rows
-            save_work(work, train_payload(nets, optims, scheds, state, rng, cfg))
+            save_work(work, train_payload(nets, optims, scheds, state, rng, cfg, ema))
         barrier(env)
 
     def stop_if_preempted(save: bool = True) -> None:
@@ -120,13 +123,14 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
         barrier(env)
         raise preempt.Preempted(text)
 
-    trainer = Trainer(cfg, env, tnets, optims, state, log, checkpoint, stop_if_preempted)
+    trainer = Trainer(cfg, env, tnets, optims, state, log, checkpoint, stop_if_preempted, ema)
+    handed_on = ema.nets if ema is not None else nets  # what refreshes, the probe and the outputs use
     try:
         for epoch in range(state.epoch, cfg.epochs):
             stop_if_preempted(save=state.consumed == 0)  # mid-epoch: just resumed from that checkpoint
             if cfg.refreshes_at(epoch) and state.refreshed_for < epoch:
-                flow, segment = refresh_masks(ctx.manifest, shards, nets.flow, cfg.models, epoch, work, env,
-                                              ctx.extra.get("registry"))
+                flow, segment = refresh_masks(ctx.manifest, shards, handed_on.flow, cfg.models, epoch, work, env,
+                                              ctx.extra.get("registry"), mode=cfg.refresh_mode, nets=handed_on)
                 state.mask_key, state.refreshed_for = segment.key, epoch
                 if cfg.flow_target == "cached":
                     cached_flow = flow
@@ -151,9 +155,9 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
     rng = [capture_rng()]
     probed = {"samples": sum(len(b["key"]) for b in probe),
               "mask_entry": masks_in.key if masks_in is not None else None,
-              "initial": state.probe_initial, "final": probe_terms(nets, probe, cfg, env)} if probe else None
-    return write_outputs(writer, train_payload(nets, optims, scheds, state, rng, cfg), nets, state, cfg, work,
-                         probed)
+              "initial": state.probe_initial, "final": probe_terms(handed_on, probe, cfg, env)} if probe else None
+    payload = final_payload(train_payload(nets, optims, scheds, state, rng, cfg, ema))
+    return write_outputs(writer, payload, handed_on, state, cfg, work, probed)
 
 
 def cleanup_work(ctx: Context) -> None:

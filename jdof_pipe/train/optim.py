@@ -1,9 +1,12 @@
-"""Three Adam optimisers (one per network) with step decay, as the paper trains (DESIGN §1 item 6)."""
+"""Three Adam optimisers (one per network) with step decay, as the paper trains (DESIGN §1 item 6),
+or a half-cosine decay to 0 over the run (``lr_schedule: cosine``); both stepped once per epoch."""
 
 from __future__ import annotations
 
+import math
+
 from torch.optim import Adam
-from torch.optim.lr_scheduler import StepLR
+from torch.optim.lr_scheduler import LambdaLR, LRScheduler, StepLR
 
 from jdof_pipe.models import JointNets
 from jdof_pipe.train.config import TrainConfig
@@ -11,12 +14,22 @@ from jdof_pipe.train.config import TrainConfig
 NETS = ("depth", "pose", "flow")
 
 
-def build_optimizers(nets: JointNets, cfg: TrainConfig) -> tuple[dict[str, Adam], dict[str, StepLR]]:
-    """``{net: Adam}`` at lr_depth / lr_pose / lr_flow and ``{net: StepLR}`` multiplying each lr
-    by ``lr_gamma`` every ``lr_step_epochs`` epochs (stepped once per epoch)."""
+def cosine_factor(epoch: int, epochs: int) -> float:
+    """The lr multiplier at the start of ``epoch`` of ``epochs``: ``(1 + cos(pi e / E)) / 2``."""
+    return 0.5 * (1.0 + math.cos(math.pi * min(epoch, epochs) / max(1, epochs)))
+
+
+def build_optimizers(nets: JointNets, cfg: TrainConfig) -> tuple[dict[str, Adam], dict[str, LRScheduler]]:
+    """``{net: Adam}`` at lr_depth / lr_pose / lr_flow and one scheduler each (stepped once per
+    epoch): ``step`` multiplies each lr by ``lr_gamma`` every ``lr_step_epochs`` epochs; ``cosine``
+    by :func:`cosine_factor`."""
     lrs = {"depth": cfg.lr_depth, "pose": cfg.lr_pose, "flow": cfg.lr_flow}
     optims = {n: Adam(getattr(nets, n).parameters(), lr=lrs[n]) for n in NETS}
-    scheds = {n: StepLR(optims[n], step_size=max(1, cfg.lr_step_epochs), gamma=cfg.lr_gamma) for n in NETS}
+    scheds: dict[str, LRScheduler]
+    if cfg.lr_schedule == "cosine":
+        scheds = {n: LambdaLR(optims[n], lambda e: cosine_factor(e, cfg.epochs)) for n in NETS}
+    else:
+        scheds = {n: StepLR(optims[n], step_size=max(1, cfg.lr_step_epochs), gamma=cfg.lr_gamma) for n in NETS}
     return optims, scheds
 
 
@@ -35,7 +48,7 @@ def step_all(optims: dict[str, Adam]) -> None:
         o.step()
 
 
-def step_schedulers(scheds: dict[str, StepLR]) -> None:
+def step_schedulers(scheds: dict[str, LRScheduler]) -> None:
     """End of an epoch."""
     for s in scheds.values():
         s.step()

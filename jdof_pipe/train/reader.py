@@ -1,4 +1,5 @@
-"""The training reader: the shard entry's triplets, joined with the current mask entry's labels.
+"""The training reader: the shard entry's triplets, joined with the current mask entry's labels
+(frame t's and, when the entry has them, frame t+1's: ``labels_t1``; older entries hold frame t's only).
 
 One :class:`~jdof_pipe.data.stream.TripletStream` per epoch (a refresh changes the label join),
 seeded with the run's seed, so the epoch's order is a pure function of (seed, epoch) and a resumed
@@ -20,9 +21,15 @@ from jdof_pipe.train.ddp import DistEnv
 from jdof_pipe.train.preempt import ignore_in_worker
 
 
-def label_lookup(segment: Entry) -> dict[str, tuple[str, str]]:
-    """``{sample key: (labels npz, array name)}`` over every part of a complete segment entry."""
-    return npz_lookup([segment.file(f"labels/{p}.npz") for p in segment.parts()])
+def label_lookup(segment: Entry, folder: str = "labels") -> dict[str, tuple[str, str]]:
+    """``{sample key: (labels npz, array name)}`` over every part of a complete segment entry
+    (``folder``: ``labels`` for frame t, ``labels_t1`` for frame t+1)."""
+    return npz_lookup([segment.file(f"{folder}/{p}.npz") for p in segment.parts()])
+
+
+def has_labels_t1(segment: Entry) -> bool:
+    """Whether every part of ``segment`` committed a ``labels_t1`` npz (segment stage v3 on)."""
+    return all(f"labels_t1/{p}.npz" in segment.part_files(p) for p in segment.parts())
 
 
 def flow_lookup(flow: Entry) -> dict[str, tuple[str, str]]:
@@ -34,10 +41,12 @@ def make_stream(shards: Entry, seed: int, epoch: int, batch_size: int, env: Dist
                 segment: Entry | None = None, reader_state: Mapping[str, Any] | None = None,
                 flow: Entry | None = None) -> TripletStream:
     """This rank's stream for ``epoch`` (``pad`` policy: every rank takes the same step count),
-    joined with ``segment``'s labels and ``flow``'s float16 ``(H, W, 2)`` flow when given, resumed
-    at ``reader_state`` when given."""
+    joined with ``segment``'s labels (and ``labels_t1`` where the entry has them) and ``flow``'s
+    float16 ``(H, W, 2)`` flow when given, resumed at ``reader_state`` when given."""
     rows = shard_list(shards)
     steps = [partial(join_npz, lookup=label_lookup(segment))] if segment is not None else []
+    if segment is not None and has_labels_t1(segment):
+        steps.append(partial(join_npz, lookup=label_lookup(segment, "labels_t1"), field="labels_t1"))
     if flow is not None:
         steps.append(partial(join_npz, lookup=flow_lookup(flow), field="flow", dtype="float16", trailing=(2,)))
     stream = TripletStream([r["path"] for r in rows], [r["count"] for r in rows], seed=seed, epoch=epoch,

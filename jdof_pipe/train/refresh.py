@@ -3,7 +3,10 @@
 The trainer never imports a stage: it exports the FlowNet to a file and asks
 :func:`jdof_pipe.derive.build_entry` for the ``flow`` stage with ``source: checkpoint`` on the
 training shards, then for the ``segment`` stage on that flow entry (with the manifest's segment
-params, ``min_area`` included). Under DDP every rank builds its share of the parts
+params, ``min_area`` included; ``mode`` overrides the manifest's segment mode). Mode ``rigid``
+exports all three nets as a ``kind: train`` checkpoint instead and builds the flow entry with
+``rigid: true``, so the segment stage compares the FlowNet's flow with the rigid flow of the
+current depth and pose. Under DDP every rank builds its share of the parts
 (``shard_index = rank``) and waits for the rest. The flow entry's key is a hash of the exported
 file's bytes, so a resumed run that refreshes from the same weights reuses the same entries.
 """
@@ -15,37 +18,57 @@ from pathlib import Path
 import torch.nn as nn
 
 from jdof_pipe.cache.entry import Entry
-from jdof_pipe.checkpoint import save_flownet
+from jdof_pipe.cache.lineage import upstream_entry
+from jdof_pipe.checkpoint import save_flownet, save_nets
 from jdof_pipe.derive import build_entry
 from jdof_pipe.errors import UserError
 from jdof_pipe.manifest.model import Manifest
-from jdof_pipe.models import ModelConfig
+from jdof_pipe.models import JointNets, ModelConfig
 from jdof_pipe.registry import Registry
+from jdof_pipe.segmentation.segment import MODES
 from jdof_pipe.train.ddp import DistEnv, barrier
 from jdof_pipe.train.rng import preserved_rng
 
 
-def export_path(work: Path, epoch: int) -> Path:
-    return work / "refresh" / f"flownet-epoch{epoch:04d}.pt"
+def export_path(work: Path, epoch: int, kind: str = "flownet") -> Path:
+    """Where the refresh before ``epoch`` exports its nets: ``kind`` ``flownet`` (the FlowNet alone)
+    or ``train`` (all three nets, for mode ``rigid``)."""
+    return work / "refresh" / f"{kind}-epoch{epoch:04d}.pt"
 
 
 def refresh_masks(manifest: Manifest, shards: Entry, flownet: nn.Module, config: ModelConfig, epoch: int,
-                  work: Path, env: DistEnv, registry: Registry | None = None) -> tuple[Entry, Entry]:
+                  work: Path, env: DistEnv, registry: Registry | None = None, *, mode: str | None = None,
+                  nets: JointNets | None = None) -> tuple[Entry, Entry]:
     """Build (or reuse) the flow and segment entries of the current FlowNet; returns both.
 
-    RNG-neutral (the stage code it runs reseeds torch in deterministic mode)."""
-    path = export_path(work, epoch)
+    mode: the segment mode (None = the manifest's segment params as they are); ``"rigid"`` (given,
+    or the manifest's) needs ``nets``, whose DepthNet and PoseNet are exported with ``flownet``
+    (module docstring). RNG-neutral (the stage code it runs reseeds torch in deterministic mode)."""
+    if mode is not None and mode not in MODES:
+        raise UserError(f"mask refresh: mode must be one of {', '.join(MODES)} (or unset), got {mode!r}")
+    rigid = (mode or (manifest.stage_params.get("segment") or {}).get("mode")) == "rigid"
+    exported: dict[str, nn.Module] = {"flow": flownet}
+    if rigid:
+        if nets is None:
+            raise ValueError("refresh_masks(mode='rigid') needs the nets (their DepthNet and PoseNet)")
+        exported = {"depth": nets.depth, "pose": nets.pose, "flow": flownet}
+    path = export_path(work, epoch, "train" if rigid else "flownet")
+    info = {"epoch": epoch, "exported_by": "train mask refresh"}
     if env.is_main:
-        save_flownet(path, flownet, config, info={"epoch": epoch, "exported_by": "train mask refresh"})
+        if rigid:
+            save_nets(path, exported, config, info=info)
+        else:
+            save_flownet(path, flownet, config, info=info)
     barrier(env)
-    was_training = flownet.training
+    was_training = {name: net.training for name, net in exported.items()}
+    flow_params = {"source": "checkpoint", "checkpoint": str(path), "rigid": rigid}
     with preserved_rng():
-        flow = build_entry(manifest, "flow", {"source": "checkpoint", "checkpoint": str(path)},
-                           {"shards": shards}, registry=registry, shard_index=env.rank,
-                           num_shards=env.world_size)
-        segment = build_entry(manifest, "segment", {}, {"flow": flow}, registry=registry,
-                              shard_index=env.rank, num_shards=env.world_size)
-    flownet.train(was_training)
+        flow = build_entry(manifest, "flow", flow_params, {"shards": shards}, registry=registry,
+                           shard_index=env.rank, num_shards=env.world_size)
+        segment = build_entry(manifest, "segment", {} if mode is None else {"mode": mode}, {"flow": flow},
+                              registry=registry, shard_index=env.rank, num_shards=env.world_size)
+    for name, net in exported.items():
+        net.train(was_training[name])
     barrier(env)
     return flow, segment
 
@@ -53,15 +76,7 @@ def refresh_masks(manifest: Manifest, shards: Entry, flownet: nn.Module, config:
 def flow_of(segment: Entry) -> Entry:
     """The complete flow entry ``segment``'s labels were computed from (its meta's ``flow`` input):
     the cached flow behind the current masks, for ``flow_target: cached``."""
-    meta = segment.meta() or {}
-    key = (meta.get("inputs", {}).get("flow") or {}).get("key")
-    if not key:
-        raise UserError(f"{segment.meta_path}: the segment entry names no flow input")
-    entry = Entry(segment.root, "flow", key)
-    if not entry.is_complete():
-        raise UserError(f"{entry.path}: the flow entry behind masks {segment.key} is missing or incomplete "
-                        "(removed by `cache gc`?); rerun the flow stage or train with --force")
-    return entry
+    return upstream_entry(segment, "flow", f"the flow behind masks {segment.key}; or train with --force")
 
 
 def open_segment(manifest: Manifest, key: str) -> Entry:

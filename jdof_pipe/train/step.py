@@ -45,15 +45,19 @@ def paper_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig, b
                      max_regions: int | None = None) -> tuple[Objectives, int]:
     """The paper's objectives for one batch and N, the number of region copies.
 
-    Needs ``batch.labels`` ``(B, H, W)``; labels also name the regions in frame t+1 (the
-    segmentation labels frame t only; ``build_region_batch`` reuses them). ``cached_flow``: L_flow's
-    target for DepthNet/PoseNet is ``batch.flow`` (the cached flow entry) instead of the FlowNet's.
+    Needs ``batch.labels`` ``(B, H, W)``; the regions in frame t+1 are ``batch.labels_t1`` (the
+    segment stage's labels warped to t+1) or, for a mask entry without them, frame t's again.
+    ``cached_flow``: L_flow's target for DepthNet/PoseNet is ``batch.flow`` (the cached flow entry)
+    instead of the FlowNet's.
     ``max_regions``: at most this many dynamic regions per sample (:func:`cap_regions`)."""
     if batch.labels is None:
         raise UserError(f"method paper needs motion labels; batch {batch.keys[:3]} has none")
     if cached_flow and batch.flow is None:
         raise UserError(f"flow_target cached/initial needs the cached flow; batch {batch.keys[:3]} has none")
-    regions = build_region_batch(batch.cur, batch.next, masks_from_labels(cap_regions(batch.labels, max_regions)))
+    masks_t = masks_from_labels(cap_regions(batch.labels, max_regions))
+    masks_t1 = (None if batch.labels_t1 is None else
+                masks_from_labels(cap_regions(batch.labels_t1, max_regions), num_regions=masks_t.shape[1]))
+    regions = build_region_batch(batch.cur, batch.next, masks_t, masks_t1)
     with autocast or contextlib.nullcontext():
         out = joint_forward(nets, batch.cur, batch.next, regions.images_t, regions.images_t1)  # type: ignore[arg-type]
     out = as_float(out)

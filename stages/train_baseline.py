@@ -1,0 +1,28 @@
+"""Stage ``train-baseline``: the monodepth2 baseline trained beside the paper's method in one run.
+
+Inputs:    ``shards`` -> the ``shard`` stage's entry (the same shards as ``train``).
+Params:    ``train``'s (``stages/train.py``), taken from the manifest's ``train`` section (the same
+           budget: epochs, steps, batch, learning rates, widths, seed offset) with this section's
+           values on top; ``method`` is not inherited and is ``monodepth2`` (no segmentation: min
+           reprojection + auto-mask over t-1 and t+1, edge-aware smoothness).
+Outputs:   as ``train``: ``checkpoint.pt``, ``flownet.pt``, ``metrics.csv``, ``curves.png``, ``summary.json``.
+           ``evaluate-depth`` scores it as model ``monodepth2`` when the manifest has this stage.
+Resources: as ``train``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from stages.train import PARAMS as TRAIN_PARAMS
+from stages.train import STAGE as TRAIN
+
+from jdof_pipe.stage import Param
+
+PARAMS = {**TRAIN_PARAMS, "method": Param("monodepth2", str, "the baseline: monodepth2 (min reprojection + "
+                                          "auto-mask over t-1 and t+1, smoothness)", choices=("monodepth2",))}
+
+STAGE = dataclasses.replace(
+    TRAIN, name="train-baseline", version="1", params=PARAMS, params_from="train", not_inherited=("method",),
+    doc="the monodepth2 baseline at train's budget, on the same shards (evaluated as model monodepth2)",
+)

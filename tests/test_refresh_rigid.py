@@ -1,0 +1,92 @@
+"""Mask refresh in mode ``rigid`` on a tiny synthetic world: one export of all three nets, a flow entry
+with the rigid flow of the current depth and pose, a rigid-mode segment entry with a quality block;
+RNG-neutral, the nets' train/eval modes kept, and the default refresh unchanged."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from jdof_pipe.checkpoint import load_checkpoint
+from jdof_pipe.data.shard_entry import iter_part_frames
+from jdof_pipe.errors import UserError
+from jdof_pipe.flow.rigid import RigidFlow
+from jdof_pipe.manifest import load_manifest
+from jdof_pipe.models import JointNets, ModelConfig
+from jdof_pipe.npzio import load_npz
+from jdof_pipe.resolve import resolve
+from jdof_pipe.runner import run
+from jdof_pipe.train.ddp import DistEnv
+from jdof_pipe.train.refresh import export_path, refresh_masks
+from tests.test_train_stage import REG, TINY, UPSTREAM, quiet
+
+ENV = DistEnv(rank=0, world_size=1, local_rank=0, device=torch.device("cpu"))
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory: pytest.TempPathFactory):
+    """The manifest and complete shard entry of a 96x32 world (2 drives, 4 triplets in 2 shards)."""
+    folder = tmp_path_factory.mktemp("refresh-rigid")
+    body = {"cache_root": "cache", "seed": 3, "datasets": {"synthetic": {"format": "synth"}},
+            "stages": {k: UPSTREAM[k] for k in ("synth", "shard", "segment")}}
+    (folder / "m.yaml").write_text(yaml.safe_dump(body))
+    m = load_manifest(folder / "m.yaml", REG)
+    run(m, REG, ["shard"], workers=1, echo=quiet)
+    return folder, m, resolve(m, REG, ["shard"])["shard"].entry
+
+
+def test_rigid_refresh_builds_the_rigid_flow_and_rigid_masks(world) -> None:
+    folder, m, shards = world
+    config = ModelConfig.from_dict(TINY)
+    torch.manual_seed(0)
+    nets = JointNets(config)
+    nets.train()
+    nets.pose.eval()
+    rng = torch.get_rng_state()
+    flow, segment = refresh_masks(m, shards, nets.flow, config, 1, folder / "work", ENV, REG, mode="rigid", nets=nets)
+    assert torch.equal(torch.get_rng_state(), rng)
+    assert nets.depth.training and nets.flow.training and not nets.pose.training
+    export = export_path(folder / "work", 1, "train")
+    ck = load_checkpoint(export, kind="train")
+    assert sorted(ck["models"]) == ["depth", "flow", "pose"]
+    assert all(torch.equal(ck["models"]["pose"][k], v) for k, v in nets.pose.state_dict().items())
+    assert flow.is_complete() and segment.is_complete()
+    meta = flow.meta()
+    assert meta["params"]["rigid"] is True and meta["params"]["checkpoint"] == str(export)
+    assert meta["extra"]["rigid"] is True
+    parts = list(flow.parts())
+    assert len(parts) == 2
+    by_hand = RigidFlow(export, "cpu").flow_many(iter_part_frames(shards, parts[0]))
+    stored = load_npz(flow.file(f"rigid/{parts[0]}.npz"))
+    assert sorted(stored) == sorted(by_hand)
+    for key, r in by_hand.items():
+        np.testing.assert_array_equal(stored[key], r.astype(np.float16))
+    assert segment.meta()["params"]["mode"] == "rigid" and segment.meta()["params"]["min_area"] == 0
+    assert segment.meta()["inputs"]["flow"]["key"] == flow.key
+    quality = json.loads(segment.file("summary.json").read_text())["quality"]
+    assert quality is not None and quality["frames"] == 4  # the synthetic world's GT scores the masks
+
+
+def test_default_refresh_still_exports_the_flownet_only(world) -> None:
+    folder, m, shards = world
+    config = ModelConfig.from_dict(TINY)
+    torch.manual_seed(0)
+    nets = JointNets(config)
+    flow, segment = refresh_masks(m, shards, nets.flow, config, 2, folder / "work", ENV, REG)
+    assert load_checkpoint(export_path(folder / "work", 2), kind="flownet")
+    assert not flow.meta()["params"]["rigid"] and "rigid" not in flow.meta()["extra"]
+    assert not any(flow.path.glob("rigid/*.npz")) and segment.meta()["params"]["mode"] == "paper"
+
+
+def test_a_bad_mode_is_a_user_error(world) -> None:
+    folder, m, shards = world
+    config = ModelConfig.from_dict(TINY)
+    nets = JointNets(config)
+    with pytest.raises(UserError, match="mode must be one of"):
+        refresh_masks(m, shards, nets.flow, config, 1, folder / "work", ENV, REG, mode="edges")
+    with pytest.raises(ValueError, match="needs the nets"):
+        refresh_masks(m, shards, nets.flow, config, 1, folder / "work", ENV, REG, mode="rigid")

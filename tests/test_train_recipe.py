@@ -1,0 +1,122 @@
+"""The small-budget recipe's switches: auto-mask inside L_ph, depth trained by the static region
+only, the weight average (EMA) and the cosine lr schedule."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from jdof_pipe.losses import JointLossConfig, build_region_batch, joint_objectives, masks_from_labels
+from jdof_pipe.losses.photometric import region_photometric_loss
+from jdof_pipe.models import JointNets, ModelConfig, joint_forward
+from jdof_pipe.train.checkpointing import final_payload
+from jdof_pipe.train.ema import WeightAverage, maybe_average
+from jdof_pipe.train.optim import cosine_factor
+
+TINY = {"preset": "demo", "depth": {"widths": [3, 4, 4, 4, 4]}, "flow": {"widths": [3, 4, 4, 4, 4]},
+        "pose": {"widths": [2, 3, 4, 4, 4], "head_width": 4}}
+H, W = 32, 64
+K1 = torch.tensor([[[0.58 * W, 0, W / 2], [0, 1.92 * H, H / 2], [0, 0, 1]]])
+
+
+def _frames() -> tuple[torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(3)
+    a = torch.rand(1, 3, H, W, generator=g)
+    return a, torch.roll(a, shifts=2, dims=3)
+
+
+def test_automask_drops_pixels_that_move_with_the_camera() -> None:
+    """Identical frames (a camera standing still, or a car at the ego speed): every pixel's unwarped
+    error is 0, so with a forward pose no warped error beats it and the auto-masked loss is 0,
+    while the plain loss is not."""
+    a = torch.rand(1, 3, H, W, generator=torch.Generator().manual_seed(1))
+    depth = torch.full((1, 1, H, W), 5.0)
+    T = torch.eye(4).unsqueeze(0).clone()
+    T[0, 2, 3] = -1.0  # 1 m forward
+    Ti = torch.linalg.inv(T)
+    mask = torch.ones(1, 1, H, W)
+    plain = region_photometric_loss(a, a, depth, depth, T, Ti, K1, mask, mask)
+    masked = region_photometric_loss(a, a, depth, depth, T, Ti, K1, mask, mask, automask=True)
+    assert float(plain) > 0.05
+    assert float(masked) == 0.0
+
+
+def test_automask_keeps_pixels_the_warp_explains() -> None:
+    """Frame t+1 is frame t shifted by 2 px; a pose that reproduces the shift (a translation along x
+    at depth 5 m: 2 px = fx * tx / 5) matches better than the unwarped frame on textured pixels, so
+    the auto-mask keeps them: the masked loss equals the plain one up to the few pixels where the
+    unwarped frame happens to match better."""
+    a, b = _frames()
+    depth = torch.full((1, 1, H, W), 5.0)
+    T = torch.eye(4).unsqueeze(0).clone()
+    T[0, 0, 3] = 2.0 * 5.0 / float(K1[0, 0, 0])
+    Ti = torch.linalg.inv(T)
+    mask = torch.ones(1, 1, H, W)
+    plain = float(region_photometric_loss(a, b, depth, depth, T, Ti, K1, mask, mask))
+    masked = float(region_photometric_loss(a, b, depth, depth, T, Ti, K1, mask, mask, automask=True))
+    assert plain < 0.05
+    assert masked <= plain + 1e-6
+
+
+def _objective(config: JointLossConfig) -> tuple[JointNets, torch.Tensor]:
+    torch.manual_seed(0)
+    nets = JointNets(ModelConfig.from_dict(TINY))
+    a, b = _frames()
+    labels = torch.zeros(1, H, W, dtype=torch.long)
+    labels[0, 8:24, 20:44] = 1
+    regions = build_region_batch(a, b, masks_from_labels(labels))
+    out = joint_forward(nets, a, b, regions.images_t, regions.images_t1)
+    obj = joint_objectives(out, a, b, K1, regions, config)
+    return nets, obj.depth_pose
+
+
+def test_dynamic_depth_false_cuts_only_the_dynamic_regions_depth_gradient() -> None:
+    """Without dynamic_depth the DepthNet's gradient is the one of the static region's terms only:
+    the depth of a region with its own pose is fixed only up to scale. The PoseNet still learns
+    from every region."""
+    nets, full = _objective(JointLossConfig())
+    g_full = torch.autograd.grad(full, list(nets.depth.parameters()), retain_graph=True)
+    nets2, cut = _objective(JointLossConfig(dynamic_depth=False))
+    g_cut = torch.autograd.grad(cut, list(nets2.depth.parameters()), retain_graph=True)
+    g_pose = torch.autograd.grad(cut, list(nets2.pose.parameters()))
+    assert float(full.detach()) == pytest.approx(float(cut.detach()))  # same value, other gradient
+    diff = sum(float((x - y).abs().sum()) for x, y in zip(g_full, g_cut))
+    assert diff > 1e-6
+    assert any(float(g.abs().sum()) > 0 for g in g_cut)
+    assert any(float(g.abs().sum()) > 0 for g in g_pose)
+
+
+def test_weight_average_follows_the_ema_formula() -> None:
+    torch.manual_seed(0)
+    nets = JointNets(ModelConfig.from_dict(TINY))
+    assert maybe_average(nets, 0.0) is None
+    ema = WeightAverage(nets, 0.9)
+    p0 = next(nets.depth.parameters()).detach().clone()
+    with torch.no_grad():
+        for p in nets.parameters():
+            p.add_(1.0)
+    ema.update(nets)
+    ema.update(nets)
+    avg = next(ema.nets.depth.parameters())
+    # two steps towards p0 + 1 from p0: p0 + (1 - 0.9**2)
+    assert torch.allclose(avg, p0 + (1 - 0.81), atol=1e-6)
+    assert not avg.requires_grad
+    restored = WeightAverage(JointNets(ModelConfig.from_dict(TINY)), 0.9)
+    restored.load_state_dict(ema.state_dict())
+    assert torch.equal(next(restored.nets.depth.parameters()), avg)
+
+
+def test_final_checkpoint_hands_on_the_average() -> None:
+    payload = {"models": {"depth": "raw"}, "ema": {"depth": "avg"}, "state": {}}
+    out = final_payload(payload)
+    assert out["models"] == {"depth": "avg"} and out["raw_models"] == {"depth": "raw"} and "ema" not in out
+    assert final_payload({"models": {"depth": "raw"}}) == {"models": {"depth": "raw"}}
+
+
+def test_cosine_factor() -> None:
+    assert cosine_factor(0, 8) == 1.0
+    assert cosine_factor(4, 8) == pytest.approx(0.5)
+    assert cosine_factor(8, 8) == pytest.approx(0.0, abs=1e-12)
+    assert cosine_factor(2, 8) == pytest.approx(0.5 * (1 + math.cos(math.pi / 4)))
