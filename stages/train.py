@@ -54,6 +54,12 @@ PARAMS = {
                        "resume checkpoint both (0 = off, the paper)", minimum=0),
     "automask": Param(False, bool, "paper method: monodepth2's auto-mask inside every region's L_ph (pixels "
                       "the unwarped frame matches better, e.g. what moves with the camera, train nothing)"),
+    "depth_input": Param("masked", str, "paper method: what the DepthNet sees: masked (the paper: each region's "
+                         "masked copy) or full (one pass on the full frame, each region reads its pixels: "
+                         "the context a region's depth needs, and fewer passes)", choices=("masked", "full")),
+    "mask_dynamic": Param(False, bool, "monodepth2 method: leave the mask entry's dynamic regions (label > 0) out of "
+                          "its reprojection loss, so moving objects do not train depth under the ego-motion (the "
+                          "paper's region idea on monodepth2's loss; adds the masks input)"),
     "dynamic_depth": Param(True, bool, "paper method: the dynamic regions' losses also train the DepthNet "
                            "(the paper). false: they train the PoseNet only; a region with its own pose fixes "
                            "its depth only up to scale"),
@@ -103,7 +109,8 @@ PARAMS = {
 
 
 def _inputs(params: Mapping[str, Any], manifest: Manifest) -> dict[str, str]:
-    roles = {"shards": "shard"} if params["method"] == "monodepth2" else {"shards": "shard", "masks": "segment"}
+    masked = params["method"] == "paper" or params.get("mask_dynamic")
+    roles = {"shards": "shard", "masks": "segment"} if masked else {"shards": "shard"}
     if params["flownet_init"] == "pretrain":
         roles["flownet"] = "flow-pretrain"
     return roles

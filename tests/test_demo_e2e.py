@@ -31,6 +31,7 @@ def test_run_all_then_results(tmp_path: Path) -> None:
     out = subprocess.run(cli + ["results", "-m", str(m), "--cache-root", str(tmp_path / "c")],
                          capture_output=True, text=True, timeout=120).stdout
     assert "AbsRel" in out and "untrained" in out and "Fl-all" in out and "report: " in out
+    assert "monodepth2" in out and "trained beats monodepth2 on" in out  # train-baseline, scored beside
     assert "Training losses" in out and "lower after training" in out
     assert "masks, epoch 0: segment " in out and "masks, epoch 1: segment " in out  # refresh_every 1
     # both counts come from the real segment entries' summaries (not the missing-entry fallback)

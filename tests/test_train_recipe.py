@@ -120,3 +120,49 @@ def test_cosine_factor() -> None:
     assert cosine_factor(4, 8) == pytest.approx(0.5)
     assert cosine_factor(8, 8) == pytest.approx(0.0, abs=1e-12)
     assert cosine_factor(2, 8) == pytest.approx(0.5 * (1 + math.cos(math.pi / 4)))
+
+
+def test_full_depth_input_gives_every_region_its_samples_full_frame_depth() -> None:
+    """depth_input full: one DepthNet pass on the B full frames; each region copy reads its sample's
+    disparity (the same map for every region of a sample), not the masked copy's."""
+    torch.manual_seed(0)
+    nets = JointNets(ModelConfig.from_dict(TINY))
+    a, b = _frames()
+    labels = torch.zeros(1, H, W, dtype=torch.long)
+    labels[0, 8:24, 20:44] = 1
+    regions = build_region_batch(a, b, masks_from_labels(labels))
+    out = joint_forward(nets, a, b, regions.images_t, regions.images_t1, regions.sample_index)
+    with torch.no_grad():
+        ref = nets.depth(torch.cat((a, b)))
+        masked = nets.depth(torch.cat((regions.images_t, regions.images_t1)))
+    assert len(out.disp_t) == len(ref)
+    for s, d in enumerate(ref):
+        assert torch.allclose(out.disp_t[s], d[:1].expand_as(out.disp_t[s]))
+        assert torch.allclose(out.disp_t1[s], d[1:].expand_as(out.disp_t1[s]))
+    assert not torch.allclose(out.disp_t[0][1], masked[0][1])  # the dynamic copy's own pass differs
+
+
+def test_min_reprojection_weight_averages_over_the_static_pixels_only() -> None:
+    """mask_dynamic: monodepth2's per-pixel minimum is averaged over the weighted (static) pixels; a
+    'moving' pixel with a huge error then changes nothing."""
+    from jdof_pipe.losses import md2_reprojection_error, min_reprojection_loss
+
+    target = torch.zeros(1, 3, 4, 4)
+    warped = torch.zeros(1, 3, 4, 4)
+    warped[..., 0, 0] = 1.0           # one pixel reprojects badly (a moving car under the ego-motion)
+    weight = torch.ones(1, 1, 4, 4)
+    weight[..., 0, 0] = 0.0
+    plain, _ = min_reprojection_loss(target, [warped])
+    masked, _ = min_reprojection_loss(target, [warped], weight=weight)
+    err = md2_reprojection_error(warped, target)
+    assert float(plain) == pytest.approx(float(err.mean()))
+    assert float(masked) == pytest.approx(float(err[weight > 0].mean()))
+    assert float(masked) < float(plain)
+
+
+def test_mask_dynamic_adds_the_masks_input_to_monodepth2() -> None:
+    from stages.train import PARAMS, _inputs
+
+    params = {k: p.default for k, p in PARAMS.items()}
+    assert _inputs({**params, "method": "monodepth2"}, None) == {"shards": "shard"}  # type: ignore[arg-type]
+    assert _inputs({**params, "method": "monodepth2", "mask_dynamic": True}, None)["masks"] == "segment"  # type: ignore[arg-type]

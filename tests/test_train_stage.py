@@ -267,8 +267,9 @@ def _kill(p: subprocess.Popen) -> None:
 
 def test_kill_9_then_resume_gives_the_uninterrupted_weights(site: Path) -> None:
     shutil.copytree(site / "cache", site / "cacheB")
-    # 3 epochs x 4 steps; masks refreshed before epoch 2
-    m = manifest(site, True, epochs=3, batch_size=1, refresh_every=2)
+    # 3 epochs x 4 steps; masks refreshed before epoch 2; the weight average and the cosine schedule
+    # must resume too (checkpoint.pt's models are the average, raw_models the optimised weights)
+    m = manifest(site, True, epochs=3, batch_size=1, refresh_every=2, ema_decay=0.9, lr_schedule="cosine")
     finish(cli(site, m, "cache", sys.executable))
     ref, resumed = train_entry(m, site / "cache"), train_entry(m, site / "cacheB")
     last = resumed.file("work/last.pt")
@@ -293,8 +294,13 @@ def test_kill_9_then_resume_gives_the_uninterrupted_weights(site: Path) -> None:
     for net in ("depth", "pose", "flow"):
         for k, v in a["models"][net].items():
             assert torch.equal(v, b["models"][net][k]), (net, k)
+        for k, v in a["raw_models"][net].items():
+            assert torch.equal(v, b["raw_models"][net][k]), (net, k)
         for i, s in a["optimizers"][net]["state"].items():
             assert all(torch.equal(s[k], b["optimizers"][net]["state"][i][k]) for k in s)
+    assert any(not torch.equal(v, a["raw_models"]["depth"][k]) for k, v in a["models"]["depth"].items())
+    flownet = load_checkpoint(ref.file("flownet.pt"), kind="flownet")
+    assert all(torch.equal(v, flownet["state_dict"][k]) for k, v in a["models"]["flow"].items())
     assert a["state"]["mask_history"] == b["state"]["mask_history"]
     assert a["state"]["step"] == b["state"]["step"] == 12
     ra, rb = read_metrics(ref.file("metrics.csv")), read_metrics(resumed.file("metrics.csv"))

@@ -24,14 +24,16 @@ def md2_reprojection_error(pred: Tensor, target: Tensor) -> Tensor:
 
 
 def min_reprojection_loss(target: Tensor, warped: Sequence[Tensor], sources: Sequence[Tensor] | None = None,
-                          generator: torch.Generator | None = None) -> tuple[Tensor, Tensor]:
+                          generator: torch.Generator | None = None,
+                          weight: Tensor | None = None) -> tuple[Tensor, Tensor]:
     """Per-pixel minimum reprojection with auto-masking (monodepth2).
 
     target ``(B, 3, H, W)`` = frame t; warped: the source frames (t-1, t+1) warped into t, each
     ``(B, 3, H, W)``; sources: the unwarped source frames for auto-masking (None disables it).
     The identity errors get ``1e-5 * N(0, 1)`` noise to break ties, as monodepth2. The loss is the
     mean over pixels of the minimum over all candidates; returns ``(loss, automask (B, 1, H, W))``
-    where automask is True where a warped source wins over every identity error.
+    where automask is True where a warped source wins over every identity error. ``weight``
+    ``(B, 1, H, W)``: a weighted mean over pixels instead (e.g. only the static region's).
     """
     reproj = torch.cat([md2_reprojection_error(w, target) for w in warped], dim=1)
     if sources:
@@ -44,13 +46,15 @@ def min_reprojection_loss(target: Tensor, warped: Sequence[Tensor], sources: Seq
     else:
         best, _ = reproj.min(dim=1, keepdim=True)
         mask = torch.ones_like(best, dtype=torch.bool)
-    return best.mean(), mask
+    if weight is None:
+        return best.mean(), mask
+    return (best * weight).sum() / weight.sum().clamp(min=1.0), mask
 
 
 def md2_scale_loss(target: Tensor, warped: Sequence[Tensor], sources: Sequence[Tensor] | None,
                    disp: Tensor, image: Tensor, scale: int, smoothness_weight: float = 1e-3,
-                   generator: torch.Generator | None = None) -> Tensor:
+                   generator: torch.Generator | None = None, weight: Tensor | None = None) -> Tensor:
     """One scale of monodepth2's loss: min reprojection + ``smoothness_weight / 2**scale`` times
     the edge-aware smoothness of ``disp (B, 1, h, w)`` against ``image (B, 3, h, w)`` at scale s."""
-    reproj, _ = min_reprojection_loss(target, warped, sources, generator)
+    reproj, _ = min_reprojection_loss(target, warped, sources, generator, weight)
     return reproj + smoothness_weight / (2 ** scale) * disparity_smoothness(disp, image)

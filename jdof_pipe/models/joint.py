@@ -48,15 +48,23 @@ class JointOutputs:
 
 
 def joint_forward(nets: JointNets, frames_t: Tensor, frames_t1: Tensor,
-                  regions_t: Tensor, regions_t1: Tensor) -> JointOutputs:
+                  regions_t: Tensor, regions_t1: Tensor, sample_index: Tensor | None = None) -> JointOutputs:
     """One call per network: DepthNet on the 2N region copies, PoseNet on the 2N ordered pairs
     (both directions), FlowNet on the B full frame pairs.
 
     frames_t, frames_t1: ``(B, 3, H, W)``; regions_t, regions_t1: ``(N, 3, H, W)`` masked copies
-    (``jdof_pipe.losses.regions.RegionBatch.images_t`` / ``images_t1``).
+    (``jdof_pipe.losses.regions.RegionBatch.images_t`` / ``images_t1``). With ``sample_index``
+    ``(N,)`` (the region batch's) the DepthNet runs once on the 2B full frames instead and each
+    region copy takes its sample's depth (not the paper, which feeds the masked copies: a region
+    then sees its context, and the DepthNet at test time sees what it saw in training).
     """
     n = regions_t.shape[0]
-    disps = nets.depth(torch.cat((regions_t, regions_t1), dim=0))
+    if sample_index is not None:  # full-frame depth: one DepthNet pass per frame, read per region copy
+        b = frames_t.shape[0]
+        full = nets.depth(torch.cat((frames_t, frames_t1), dim=0))
+        disps = [torch.cat((d[:b][sample_index], d[b:][sample_index]), dim=0) for d in full]
+    else:
+        disps = nets.depth(torch.cat((regions_t, regions_t1), dim=0))
     pairs = torch.cat((torch.cat((regions_t, regions_t1), dim=1),
                        torch.cat((regions_t1, regions_t), dim=1)), dim=0)
     poses = nets.pose(pairs)

@@ -14,9 +14,9 @@ from jdof_pipe.report.panels import depth_panels, flow_key, flow_panels
 from jdof_pipe.report.reference import PAPER_DEPTH, PAPER_FLOW, PAPER_LABEL
 from jdof_pipe.report.tables import depth_table, flow_table
 
-LABELS = {"trained": "ours (trained)", "untrained": "untrained network",
+LABELS = {"trained": "ours (trained)", "untrained": "untrained network", "monodepth2": "monodepth2 (same budget)",
           "constant": "constant depth (median-scaled)", "dis": "OpenCV DIS (classical)"}
-ORDER = ("trained", "untrained", "constant", "dis")
+ORDER = ("trained", "monodepth2", "untrained", "constant", "dis")
 
 
 def _ordered(models: dict[str, Any]) -> list[str]:

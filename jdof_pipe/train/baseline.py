@@ -40,11 +40,14 @@ def _pairs(batch: Batch, bilateral: bool) -> torch.Tensor:
 
 
 def md2_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig,
-                   autocast: ContextManager | None = None, bilateral: bool = True) -> Objectives:
+                   autocast: ContextManager | None = None, bilateral: bool = True,
+                   static: torch.Tensor | None = None) -> Objectives:
     """Objectives of one batch: ``depth_pose`` (min reprojection + smoothness), ``flow`` (L_flow of
     the FlowNet against the synthesised rigid flow); terms ``ph`` (the reprojection part),
     ``smooth``, ``flow_dp`` (EPE synthesised vs FlowNet, logged only) and ``flow_net``.
-    ``bilateral``: sources t-1 and t+1 (monodepth2); False: t+1 only (see the module docstring)."""
+    ``bilateral``: sources t-1 and t+1 (monodepth2); False: t+1 only (see the module docstring).
+    ``static`` ``(B, 1, H, W)`` {0, 1}: the reprojection loss averages over these pixels only (the
+    segmentation's region 0: ``mask_dynamic``); None = every pixel."""
     b, _, h, w = batch.cur.shape
     with autocast or contextlib.nullcontext():
         disps = nets.depth(batch.cur)
@@ -63,7 +66,8 @@ def md2_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig,
                                  loss_cfg.min_depth, loss_cfg.max_depth)
         warped = [warp_by_depth_pose(src, depth, T, batch.K)[0] for src, T in sources]
         image = F.interpolate(batch.cur, size=disp.shape[-2:], mode="area")
-        losses.append(md2_scale_loss(batch.cur, warped, [src for src, _ in sources], disp, image, s, SMOOTHNESS))
+        losses.append(md2_scale_loss(batch.cur, warped, [src for src, _ in sources], disp, image, s, SMOOTHNESS,
+                                     weight=static))
         with torch.no_grad():
             smooth.append(SMOOTHNESS / 2 ** s * disparity_smoothness(disp, image))
         if s == 0:

@@ -49,6 +49,8 @@ class TrainConfig:
     automask: bool = False
     dynamic_depth: bool = True
     refresh_mode: str | None = None
+    depth_input: str = "masked"
+    mask_dynamic: bool = False
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], where: str = "stages.train.params") -> TrainConfig:
@@ -83,6 +85,8 @@ class TrainConfig:
             automask=bool(params.get("automask", False)),
             dynamic_depth=bool(params.get("dynamic_depth", True)),
             refresh_mode=params.get("refresh_mode"),
+            depth_input=str(params.get("depth_input", "masked")),
+            mask_dynamic=bool(params.get("mask_dynamic", False)),
         )
 
     @property
@@ -90,12 +94,12 @@ class TrainConfig:
         """L_flow's target for DepthNet/PoseNet is a cached flow entry instead of the FlowNet's own
         output (the paper): the one behind the current masks (``cached``) or the flow stage's
         entry behind the first masks for the whole run (``initial``)."""
-        return self.uses_masks and self.flow_target in ("cached", "initial")
+        return self.method == "paper" and self.flow_target in ("cached", "initial")
 
     @property
     def uses_masks(self) -> bool:
-        """The paper's method trains on motion masks; the monodepth2 baseline has none."""
-        return self.method == "paper"
+        """The paper's method trains on motion masks; the monodepth2 baseline only with ``mask_dynamic``."""
+        return self.method == "paper" or self.mask_dynamic
 
     def refreshes_at(self, epoch: int) -> bool:
         """Whether the masks are refreshed before ``epoch`` starts (never before epoch 0)."""

@@ -42,14 +42,15 @@ def cap_regions(labels: Tensor, max_regions: int | None) -> Tensor:
 
 def paper_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig, bilateral: bool = True,
                      autocast: ContextManager | None = None, cached_flow: bool = False,
-                     max_regions: int | None = None) -> tuple[Objectives, int]:
+                     max_regions: int | None = None, full_depth: bool = False) -> tuple[Objectives, int]:
     """The paper's objectives for one batch and N, the number of region copies.
 
     Needs ``batch.labels`` ``(B, H, W)``; the regions in frame t+1 are ``batch.labels_t1`` (the
     segment stage's labels warped to t+1) or, for a mask entry without them, frame t's again.
     ``cached_flow``: L_flow's target for DepthNet/PoseNet is ``batch.flow`` (the cached flow entry)
     instead of the FlowNet's.
-    ``max_regions``: at most this many dynamic regions per sample (:func:`cap_regions`)."""
+    ``max_regions``: at most this many dynamic regions per sample (:func:`cap_regions`); ``full_depth``:
+    the DepthNet sees the full frames, not the masked copies (train param ``depth_input: full``)."""
     if batch.labels is None:
         raise UserError(f"method paper needs motion labels; batch {batch.keys[:3]} has none")
     if cached_flow and batch.flow is None:
@@ -59,7 +60,8 @@ def paper_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig, b
                 masks_from_labels(cap_regions(batch.labels_t1, max_regions), num_regions=masks_t.shape[1]))
     regions = build_region_batch(batch.cur, batch.next, masks_t, masks_t1)
     with autocast or contextlib.nullcontext():
-        out = joint_forward(nets, batch.cur, batch.next, regions.images_t, regions.images_t1)  # type: ignore[arg-type]
+        out = joint_forward(nets, batch.cur, batch.next, regions.images_t, regions.images_t1,  # type: ignore[arg-type]
+                            regions.sample_index if full_depth else None)
     out = as_float(out)
     if not bilateral:
         regions = dataclasses.replace(regions, masks_t1=torch.zeros_like(regions.masks_t1))
@@ -75,9 +77,14 @@ def objectives(nets: TrainNets, batch: Batch, cfg: TrainConfig, autocast: Contex
     if cfg.method == "monodepth2":
         from jdof_pipe.train.baseline import md2_objectives
 
-        return md2_objectives(nets, batch, cfg.loss_config(epoch), autocast, cfg.bilateral), batch.size
+        static = None
+        if cfg.mask_dynamic:
+            if batch.labels is None:
+                raise UserError(f"mask_dynamic needs motion labels; batch {batch.keys[:3]} has none")
+            static = (batch.labels == 0).unsqueeze(1).float()
+        return md2_objectives(nets, batch, cfg.loss_config(epoch), autocast, cfg.bilateral, static), batch.size
     return paper_objectives(nets, batch, cfg.loss_config(epoch), cfg.bilateral, autocast, cfg.uses_cached_flow,
-                            cfg.max_regions)
+                            cfg.max_regions, cfg.depth_input == "full")
 
 
 def train_step(nets: TrainNets, optims: dict[str, torch.optim.Optimizer], batch: Batch, cfg: TrainConfig,
