@@ -60,13 +60,18 @@ def test_automask_keeps_pixels_the_warp_explains() -> None:
     assert masked <= plain + 1e-6
 
 
-def _objective(config: JointLossConfig) -> tuple[JointNets, torch.Tensor]:
+def _scene():
+    """Seeded tiny nets, two frames and a region batch with one dynamic box (region 1)."""
     torch.manual_seed(0)
     nets = JointNets(ModelConfig.from_dict(TINY))
     a, b = _frames()
     labels = torch.zeros(1, H, W, dtype=torch.long)
     labels[0, 8:24, 20:44] = 1
-    regions = build_region_batch(a, b, masks_from_labels(labels))
+    return nets, a, b, build_region_batch(a, b, masks_from_labels(labels))
+
+
+def _objective(config: JointLossConfig) -> tuple[JointNets, torch.Tensor]:
+    nets, a, b, regions = _scene()
     out = joint_forward(nets, a, b, regions.images_t, regions.images_t1)
     obj = joint_objectives(out, a, b, K1, regions, config)
     return nets, obj.depth_pose
@@ -125,12 +130,7 @@ def test_cosine_factor() -> None:
 def test_full_depth_input_gives_every_region_its_samples_full_frame_depth() -> None:
     """depth_input full: one DepthNet pass on the B full frames; each region copy reads its sample's
     disparity (the same map for every region of a sample), not the masked copy's."""
-    torch.manual_seed(0)
-    nets = JointNets(ModelConfig.from_dict(TINY))
-    a, b = _frames()
-    labels = torch.zeros(1, H, W, dtype=torch.long)
-    labels[0, 8:24, 20:44] = 1
-    regions = build_region_batch(a, b, masks_from_labels(labels))
+    nets, a, b, regions = _scene()
     out = joint_forward(nets, a, b, regions.images_t, regions.images_t1, regions.sample_index)
     with torch.no_grad():
         ref = nets.depth(torch.cat((a, b)))
