@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_run_all_then_results(tmp_path: Path) -> None:
     demo = yaml.safe_load((ROOT / "manifests/synthetic-demo.yaml").read_text())
     st = demo["stages"]
-    st["synth"]["params"].update(width=128, height=48, drives=2, frames_per_drive=5, flow2015_pairs=2,
+    st["synth"]["params"].update(width=128, height=48, drives=2, test_drives=1, frames_per_drive=5, flow2015_pairs=2,
                                  cityscapes_sequences=0)
     st["shard"]["params"].update(width=128, height=48, samples_per_shard=2)
     st["flow-pretrain"]["params"].update(max_steps=2, batch_size=2)
