@@ -72,6 +72,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     from jdof_pipe.npzio import load_npz, save_npz
     from jdof_pipe.segmentation import region_stats, segment_motion
     from jdof_pipe.segmentation.quality import add_counts, empty_counts, frame_counts
+    from jdof_pipe.segmentation.rigid import load_rigid_flows
     from jdof_pipe.segmentation.sample_gt import world_of
     from jdof_pipe.segmentation.warp_labels import warp_labels
 
@@ -81,7 +82,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     samples, size = part_intrinsics(shards, part), stored_size(shards)
     world, no_gt = world_of(shards)
     flows = load_npz(flow_entry.file(f"flow/{part}.npz"))
-    rigids = _rigid_flows(flow_entry, part, flows) if p["mode"] == "rigid" else {}
+    rigids = load_rigid_flows(flow_entry, part, flows) if p["mode"] == "rigid" else {}
     labels, labels_t1, rows = {}, {}, []
     counts, without_gt = empty_counts(), 0
     for key in sorted(flows):
@@ -108,41 +109,13 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     w.path(f"quality/{part}.json").write_text(json.dumps(quality, sort_keys=True) + "\n")
 
 
-def _rigid_flows(flow_entry: Any, part: str, keys: Any) -> dict:
-    """``{key: (H, W, 2) float16}``: the flow entry's rigid flows of one part, one for each of ``keys``;
-    a UserError when it has none."""
-    from jdof_pipe.errors import UserError
-    from jdof_pipe.npzio import load_npz
-
-    path = flow_entry.file(f"rigid/{part}.npz")
-    if not path.is_file():
-        raise UserError(f"{flow_entry.path}: segment mode rigid needs the flow entry's rigid flows (rigid/{part}.npz): "
-                        "build it with flow params source: checkpoint, rigid: true and a kind: train checkpoint")
-    rigids = load_npz(path)
-    missing = sorted(set(keys) - set(rigids))
-    if missing:
-        raise UserError(f"{path}: no rigid flow for sample {missing[0]!r}")
-    return rigids
-
-
-def _quality(ctx: Context) -> dict:
-    """``quality`` (and ``quality_reason`` when there is none) for the summary, from the parts' counts."""
-    from jdof_pipe.segmentation.quality import add_counts, empty_counts, quality_summary
-
-    parts = [json.loads(ctx.entry.file(f"quality/{p}.json").read_text()) for p in ctx.entry.parts()]
-    missing = [q["reason"] for q in parts if "counts" not in q]
-    if missing or not parts:
-        return {"quality": None, "quality_reason": missing[0] if missing else "no parts"}
-    counts = empty_counts()
-    for q in parts:
-        counts = add_counts(counts, q["counts"])
-    return {"quality": {**quality_summary(counts), "samples_without_gt": sum(q["samples_without_gt"] for q in parts)}}
-
-
 def _finalize(ctx: Context, w: PartWriter) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    from jdof_pipe.segmentation.quality import parts_summary
+
+    quality = [json.loads(ctx.entry.file(f"quality/{p}.json").read_text()) for p in ctx.entry.parts()]
     tables = [pq.read_table(ctx.entry.file(f"regions/{p}.parquet")) for p in ctx.entry.parts()]
     table = pa.concat_tables(tables)
     pq.write_table(table, w.path("regions.parquet"))
@@ -156,7 +129,7 @@ def _finalize(ctx: Context, w: PartWriter) -> None:
         "samples": len(dynamic), "regions": len(keys),
         "samples_with_dynamic_regions": sum(c > 0 for c in counts),
         "mean_dynamic_regions": sum(counts) / max(1, len(counts)), "mode": ctx.params["mode"],
-        **_quality(ctx)}, indent=1) + "\n")
+        **parts_summary(quality)}, indent=1) + "\n")
 
 
 STAGE = Stage(

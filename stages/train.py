@@ -61,8 +61,8 @@ PARAMS = {
                           "its reprojection loss, so moving objects do not train depth under the ego-motion (the "
                           "paper's region idea on monodepth2's loss; adds the masks input)"),
     "dynamic_depth": Param(True, bool, "paper method: the dynamic regions' losses also train the DepthNet "
-                           "(the paper). false: they train the PoseNet only; a region with its own pose fixes "
-                           "its depth only up to scale"),
+                           "(the paper). false: their L_ph and L_flow train the PoseNet only (smoothness still "
+                           "reaches the DepthNet); a region with its own pose fixes its depth only up to scale"),
     "flow_weight": Param(0.1, float, "lambda: weight of L_flow in the DepthNet/PoseNet objective", minimum=0),
     "flow_weight_warmup_epochs": Param(0, int, "lambda ramps linearly from 0 to flow_weight over this many "
                                        "epochs (0 = the paper: constant lambda)", minimum=0),

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from jdof_pipe.cache.entry import Entry
+from jdof_pipe.cache.lineage import recorded_input
 from jdof_pipe.errors import UserError
 
 
@@ -22,15 +23,10 @@ class TrainedModel:
 
 
 def _shard_size(entry: Entry) -> tuple[int, int] | None:
-    meta = entry.meta() or {}
-    shards = meta.get("inputs", {}).get("shards")
-    if not shards:
-        return None
-    shard_meta = Entry(entry.root, shards.get("stage", "shard"), shards["key"]).meta() or {}
-    params = shard_meta.get("params", {})
-    if "width" in params and "height" in params:
-        return int(params["width"]), int(params["height"])
-    return None
+    """``(w, h)`` of the shard entry recorded as ``entry``'s ``shards`` input, None if there is none."""
+    shards = recorded_input(entry, "shards")
+    params = (shards.meta() or {}).get("params", {}) if shards is not None else {}
+    return (int(params["width"]), int(params["height"])) if "width" in params and "height" in params else None
 
 
 def trained_model(entry: Entry, manifest_seed: int, width: int | None = None,

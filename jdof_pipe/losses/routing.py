@@ -33,9 +33,10 @@ class JointLossConfig:
     """alpha of L_pe, lambda (flow_weight), optional disparity smoothness (the paper uses none;
     weighted ``w / 2**s`` per scale as monodepth2) and the depth range of ``disp_to_depth``.
     ``automask``: monodepth2's auto-mask inside every region's L_ph (the paper has none).
-    ``dynamic_depth``: False = the DepthNet gets no gradient from the dynamic regions (1..k): a
-    region with its own pose fixes its depth only up to scale, so its loss trains the PoseNet and
-    leaves the depth of moving objects to what the DepthNet learns from static scenes."""
+    ``dynamic_depth``: False = the dynamic regions' (1..k) L_ph and L_flow do not reach the DepthNet:
+    a region with its own pose fixes its depth only up to scale, so those terms train the PoseNet
+    and leave the depth of moving objects to what the DepthNet learns from static scenes. The
+    smoothness term (scale-free) still reaches it on every region."""
 
     alpha: float = ALPHA
     flow_weight: float = 0.1

@@ -76,6 +76,18 @@ def _ratio(num: int, den: int) -> float | None:
     return num / den if den else None
 
 
+def parts_summary(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """The summary's ``quality`` (and ``quality_reason`` when there is none) from the per-part records
+    the segment stage writes: ``{"counts", "samples_without_gt"}``, or ``{"reason"}`` without GT."""
+    missing = [q["reason"] for q in parts if "counts" not in q]
+    if missing or not parts:
+        return {"quality": None, "quality_reason": missing[0] if missing else "no parts"}
+    counts = empty_counts()
+    for q in parts:
+        counts = add_counts(counts, q["counts"])
+    return {"quality": {**quality_summary(counts), "samples_without_gt": sum(q["samples_without_gt"] for q in parts)}}
+
+
 def quality_summary(counts: Counts) -> dict[str, Any]:
     """Recall and precision (visibly moving objects and all moving ones), per bucket recall and
     precision share, and the pixel counts they come from (module docstring)."""

@@ -22,12 +22,17 @@ small regions dropped, static components -> 0, moving ones 1..k by area).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Iterable
+
 import numpy as np
 
 from jdof_pipe.segmentation.moving import grid_mean, moving_labels
 
 PX = 4.4      # px at the paper's 1216 px width (segment_motion scales it): 1.5 px at 416
 RATIO = 0.3   # of the rigid flow's magnitude
+
+if TYPE_CHECKING:
+    from jdof_pipe.cache.entry import Entry
 
 
 def disagrees(flow: np.ndarray, rigid: np.ndarray, px: float, ratio: float) -> np.ndarray:
@@ -48,3 +53,21 @@ def segment_rigid(flow: np.ndarray, rigid: np.ndarray, min_area: float, px: floa
     h, w = flow.shape[:2]
     moving = disagrees(grid_mean(flow, block), grid_mean(rigid, block), px, ratio)
     return moving_labels(moving, min_area, bridge, block, (h, w))
+
+
+def load_rigid_flows(flow_entry: "Entry", part: str, keys: Iterable[str]) -> dict[str, np.ndarray]:
+    """``{key: (H, W, 2) float16}``: a flow entry's rigid flows of one part (``rigid/<part>.npz``,
+    written by the flow stage with ``rigid: true``), one for each of ``keys``; a UserError when the
+    entry has none or lacks a key."""
+    from jdof_pipe.errors import UserError
+    from jdof_pipe.npzio import load_npz
+
+    path = flow_entry.file(f"rigid/{part}.npz")
+    if not path.is_file():
+        raise UserError(f"{flow_entry.path}: segment mode rigid needs the flow entry's rigid flows (rigid/{part}.npz): "
+                        "build it with flow params source: checkpoint, rigid: true and a kind: train checkpoint")
+    rigids = load_npz(path)
+    missing = sorted(set(keys) - set(rigids))
+    if missing:
+        raise UserError(f"{path}: no rigid flow for sample {missing[0]!r}")
+    return rigids

@@ -80,13 +80,10 @@ class TrainConfig:
             max_regions=None if params.get("max_regions") is None else int(params["max_regions"]),
             probe_samples=int(params.get("probe_samples", 0)),
             depth_hold_steps=int(params.get("depth_hold_steps", 0)),
-            lr_schedule=str(params.get("lr_schedule", "step")),
-            ema_decay=float(params.get("ema_decay", 0.0)),
-            automask=bool(params.get("automask", False)),
-            dynamic_depth=bool(params.get("dynamic_depth", True)),
-            refresh_mode=params.get("refresh_mode"),
-            depth_input=str(params.get("depth_input", "masked")),
-            mask_dynamic=bool(params.get("mask_dynamic", False)),
+            lr_schedule=str(params["lr_schedule"]), ema_decay=float(params["ema_decay"]),
+            automask=bool(params["automask"]), dynamic_depth=bool(params["dynamic_depth"]),
+            refresh_mode=params["refresh_mode"], depth_input=str(params["depth_input"]),
+            mask_dynamic=bool(params["mask_dynamic"]),
         )
 
     @property
