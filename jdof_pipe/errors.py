@@ -16,3 +16,12 @@ class UserError(Exception):
 
 class StageFailed(Exception):
     """A stage's part raised; the CLI maps this to exit code 1."""
+
+
+class Interrupted(BaseException):
+    """SIGTERM (``scancel``, SLURM's time limit) arrived: unwinds like ``KeyboardInterrupt`` does for
+    SIGINT, so every ``finally`` runs and no temp file is promoted. The CLI exits 128 + signum."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum

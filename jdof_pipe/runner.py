@@ -23,8 +23,9 @@ from typing import Callable
 from tqdm import tqdm
 
 from jdof_pipe.cache.entry import FINAL, Entry
-from jdof_pipe.cache.store import remove_entry
-from jdof_pipe.errors import StageFailed, UserError
+from jdof_pipe.cache.reads import check_reads
+from jdof_pipe.cache.store import quarantine_entry, remove_entry
+from jdof_pipe.errors import Interrupted, StageFailed, UserError
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.registry import Registry
 from jdof_pipe.resolve import Node, resolve
@@ -81,6 +82,7 @@ def build_part(ctx: Context, part: str, wait: bool = False) -> str:
             return "busy"
         if entry.marker(part) is not None:
             return "done"
+        read = check_reads(ctx.stage.name, part, ctx.inputs)  # nothing is built on damaged bytes
         writer = entry.start_part(part)
         t0 = time.perf_counter()
         try:
@@ -89,7 +91,7 @@ def build_part(ctx: Context, part: str, wait: bool = False) -> str:
                 ctx.stage.finalize(ctx, writer)
             else:
                 ctx.stage.run_part(ctx, part, writer)
-            entry.commit_part(writer, time.perf_counter() - t0)
+            entry.commit_part(writer, time.perf_counter() - t0, read)
         except BaseException as exc:
             shutil.rmtree(writer.staging, ignore_errors=True)
             if isinstance(exc, OSError) and exc.errno in DISK_FULL:
@@ -114,6 +116,17 @@ def _ctx_fields(ctx: Context) -> tuple:
     return (ctx.params, ctx.manifest, ctx.inputs, ctx.entry, ctx.seed, ctx.deterministic, ctx.extra)
 
 
+_TRACKER_QUIET = "ignore:resource_tracker:UserWarning"
+
+
+def _stop_pool_workers(pool: ProcessPoolExecutor) -> None:
+    """On an interrupt, end the pool's workers now instead of waiting for their parts (a killed part
+    leaves only its temp folder, which the next run discards)."""
+    for child in mp.active_children():
+        child.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
 def _build_parts(ctx: Context, parts: list[str], workers: int, pooled: bool) -> dict[str, str]:
     results: dict[str, str] = {}
     bar = tqdm(total=len(parts), desc=ctx.stage.name, unit="part", disable=None, file=sys.stderr)
@@ -124,21 +137,30 @@ def _build_parts(ctx: Context, parts: list[str], workers: int, pooled: bool) -> 
                 bar.update(1)
         else:
             mp_ctx = mp.get_context("forkserver")
+            # An interrupt ends the workers before the pool's queues are closed; multiprocessing's
+            # resource tracker (started with this interpreter's -W options) then unlinks their
+            # semaphores itself and would say so on stderr, below the one "interrupted" line.
+            if _TRACKER_QUIET not in sys.warnoptions:
+                sys.warnoptions.append(_TRACKER_QUIET)
             with ProcessPoolExecutor(max_workers=min(workers, len(parts)), mp_context=mp_ctx) as pool:
                 futures = [pool.submit(_pool_job, ctx.stage.name, _ctx_fields(ctx), p) for p in parts]
-                for fut in as_completed(futures):
-                    try:
-                        part, status = fut.result()
-                    except UserError:
-                        for f in futures:
-                            f.cancel()
-                        raise
-                    except Exception as exc:  # a bug in a stage: surface it with its stage and part
-                        for f in futures:
-                            f.cancel()
-                        raise StageFailed(f"stage {ctx.stage.name} failed: {type(exc).__name__}: {exc}") from exc
-                    results[part] = status
-                    bar.update(1)
+                try:
+                    for fut in as_completed(futures):
+                        try:
+                            part, status = fut.result()
+                        except UserError:
+                            for f in futures:
+                                f.cancel()
+                            raise
+                        except Exception as exc:  # a bug in a stage: surface it with its stage and part
+                            for f in futures:
+                                f.cancel()
+                            raise StageFailed(f"stage {ctx.stage.name} failed: {type(exc).__name__}: {exc}") from exc
+                        results[part] = status
+                        bar.update(1)
+                except (KeyboardInterrupt, Interrupted):
+                    _stop_pool_workers(pool)
+                    raise
     finally:
         bar.close()
     # parts another process was building: wait for its lock, then build them if it died
@@ -228,6 +250,8 @@ def run(manifest: Manifest, registry: Registry, targets: list[str] | None = None
         num_shards: int = 1, force: bool = False, dry_run: bool = False, workers: int | None = None,
         echo: Echo = print) -> list[StageReport]:
     """Run ``targets`` (default: every stage of the manifest) and whatever they need upstream."""
+    if workers is not None and workers < 1:
+        raise UserError(f"--workers must be at least 1 (the local process-pool size), got {workers}")
     nodes = resolve(manifest, registry, targets)
     wanted = set(targets or manifest.stages)
     sharded = num_shards > 1
@@ -244,6 +268,12 @@ def run(manifest: Manifest, registry: Registry, targets: list[str] | None = None
             raise UserError(f"stage {name} (needed by {', '.join(sorted(wanted))}) is not complete; "
                             "a sharded run does not build upstream stages")
         inputs = {role: nodes[up].entry for role, up in node.inputs.items()}
+        if not dry_run and node.entry.meta_problem():
+            try:
+                dest = quarantine_entry(node.entry)
+                echo(f"{name} {node.key}: its meta.json is unreadable; moved the entry to {dest} and rebuilding it")
+            except FileNotFoundError:
+                pass  # another process of a sharded run moved it first
         try:
             rep = run_node(node, inputs, manifest, shard_index=shard_index if name in wanted else 0,
                            num_shards=num_shards if name in wanted else 1, workers=n_workers,
@@ -260,6 +290,9 @@ def run(manifest: Manifest, registry: Registry, targets: list[str] | None = None
             status = "complete" if rep.complete else "incomplete (other shards pending)"
             echo(f"{name} {node.key}: built {len(rep.built)}, already done {rep.skipped}"
                  + (f", other shards {rep.not_mine}" if rep.not_mine else "") + f" -> {status}")
+            if rep.complete and node.stage.notes is not None:
+                for line in node.stage.notes(node.entry):
+                    echo(f"{name} {node.key}: {line}")
         if not rep.complete and not dry_run:
             break  # downstream stages need this one complete
         if dry_run and not rep.complete:

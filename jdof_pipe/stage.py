@@ -136,6 +136,8 @@ class Stage:
     * ``key_extra(params, manifest) -> dict``: anything outside the cache that the output depends
       on (a dataset root, a split file's sha256), folded into the cache key;
     * ``validate(params, manifest)``: cross-field checks, raising :class:`UserError`;
+    * ``notes(entry) -> [line]``: what a user should see once the entry is complete (e.g. the split
+      entries the shard stage skipped); the runner prints each line after the stage's status line;
     * ``seeded``: the output depends on the manifest's ``seed`` (``Context.seed``: a synthetic
       world, initial weights, sample order, the untrained reference nets); the seed then enters the
       cache key, so changing it rebuilds this stage and what depends on it, and nothing else.
@@ -158,6 +160,7 @@ class Stage:
     distributed: bool = False  # True: under torchrun every rank runs run_part; rank 0 commits
     params_from: str | None = None  # start from this stage's manifest params (its own section on top)
     not_inherited: tuple[str, ...] = ()  # ... except these keys
+    notes: Callable[["Entry"], list[str]] | None = None
 
     def input_roles(self, params: Mapping[str, Any], manifest: "Manifest") -> dict[str, str]:
         """Resolve ``inputs`` to ``{role: stage name}`` for these params."""

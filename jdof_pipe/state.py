@@ -10,7 +10,7 @@ from jdof_pipe.resolve import Node
 
 @dataclass(frozen=True)
 class State:
-    state: str  # "done" | "partial" | "missing" | "stale"
+    state: str  # "done" | "partial" | "missing" | "stale" | "unreadable"
     done: int
     total: int | None
 
@@ -21,7 +21,10 @@ class State:
 
 
 def node_state(node: Node) -> State:
-    """``stale`` = this key has no entry but the stage has entries under other keys (outdated)."""
+    """``stale`` = this key has no entry but the stage has entries under other keys (outdated);
+    ``unreadable`` = its meta.json is damaged (``run`` moves it aside and rebuilds it)."""
+    if node.entry.meta_problem():
+        return State("unreadable", 0, None)
     meta = node.entry.meta()
     if meta is not None:
         total = len(meta["parts"])

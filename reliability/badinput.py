@@ -241,13 +241,17 @@ def split_some_missing(world: World, work: Path, base_seed: int) -> Result:
     for meta in (folder / "cache" / "shard").glob("*/meta.json"):
         summary = json.loads(meta.read_text()).get("summary", {})
     skipped = summary.get("skipped", [])
+    line = next((ln for ln in res.stdout.splitlines() if "skipped 1 split entries" in ln), "")
     ok = (res.returncode == 0 and summary.get("triplets") == 2 and summary.get("skipped_no_neighbour") == 1
-          and f"{missing:010d}" in skipped[0]["key"] and "missing frame" in skipped[0]["reason"])
+          and f"{missing:010d}" in skipped[0]["key"] and "missing frame" in skipped[0]["reason"]
+          and f"{missing:010d}" in line)
     obs = (f"exit {res.returncode}; summary: {summary.get('triplets')} triplets, "
-           f"{summary.get('skipped_no_neighbour')} skipped ({skipped[0]['reason'][:80] if skipped else '-'})")
+           f"{summary.get('skipped_no_neighbour')} skipped ({skipped[0]['reason'][:80] if skipped else '-'}); "
+           f"console: {line[:160] or '(nothing)'!r}")
     return Result("input-split-some-missing", "input",
                   f"`run shard` with a split of 2 good lines and one naming missing frame {missing}",
-                  "exit 0; the triplet is skipped and counted in the entry's summary", obs, ok, seed)
+                  "exit 0; the triplet is skipped, counted in the entry's summary and named on the console",
+                  obs, ok, seed)
 
 
 def bad_input_cases(world: World, work: Path, base_seed: int, parallel: int = 2) -> list[Result]:

@@ -37,9 +37,11 @@ def _markers(entry_dir: Path) -> int:
     return sum(1 for m in parts.glob("*.json") if m.stem != "_final") if parts.is_dir() else 0
 
 
-def run_watched(args: list[str], entry_dir: Path, kill: tuple[int, float] | None = None) -> tuple[dict, Poller]:
-    """Run the CLI while polling ``entry_dir``; with ``kill = (k, delay)`` SIGKILL its session
-    ``delay`` s after the k-th part marker appeared (k = 0: the first part was staged)."""
+def run_watched(args: list[str], entry_dir: Path, kill: tuple[int, float] | None = None,
+                sig: int = signal.SIGKILL, group: bool = True) -> tuple[dict, Poller]:
+    """Run the CLI while polling ``entry_dir``; with ``kill = (k, delay)`` send ``sig`` to its session
+    (``group``; else to the main process only) ``delay`` s after the k-th part marker appeared
+    (k = 0: the first part was staged)."""
     t0 = time.perf_counter()
     with Poller(entry_dir) as poll:
         proc = popen(*args)
@@ -52,7 +54,7 @@ def run_watched(args: list[str], entry_dir: Path, kill: tuple[int, float] | None
                     start = time.perf_counter()
                 time.sleep(0.002)
             if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
+                (os.killpg if group else os.kill)(proc.pid, sig)
                 killed = True
         out, err = proc.communicate(timeout=600)
     return {"rc": proc.returncode, "out": out, "err": err, "killed": killed,

@@ -56,16 +56,17 @@ def commit() -> str:
 
 
 def _groups(world: World, plan: Plan, seed: int) -> dict[str, Callable[[], list[Result]]]:
-    from reliability import badinput, concurrency, corrupt, flips, kill, limits, security
+    from reliability import badinput, concurrency, corrupt, flips, hostile, integrity, kill, limits, security, signals
 
     def kills() -> list[Result]:
-        return kill.kill_cases(world, seed, plan.kill_stages, plan.kills)
+        return kill.kill_cases(world, seed, plan.kill_stages, plan.kills) + signals.signal_cases(world, seed)
 
     def corruption() -> list[Result]:
-        return corrupt.corruption_cases(world, seed) + flips.sweep_cases(world, seed, plan.sweep)
+        return (corrupt.corruption_cases(world, seed) + integrity.integrity_cases(world, seed)
+                + flips.sweep_cases(world, seed, plan.sweep))
 
     def inputs() -> list[Result]:
-        rows = badinput.bad_input_cases(world, world.folder, seed)
+        rows = badinput.bad_input_cases(world, world.folder, seed) + hostile.hostile_cases(world, world.folder, seed)
         mountable = limits.can_mount()
         by_name = {"root-under-file": lambda: limits.root_under_file(world),
                    "root-readonly": lambda: limits.root_readonly(world, mountable),

@@ -3,10 +3,10 @@
 The base world is built once, by one uninterrupted ``jdof-pipe run evaluate-depth`` (the reference
 run of every stage): synth (128x48, 3 drives x 6 frames, 2 Flow-2015 pairs), shard (2 triplets per
 tar: 4 parts), flow (DIS), segment, a zero-epoch train (the nets at init: evaluate-depth only needs
-a checkpoint), export-gt (2 parts) and evaluate-depth. It is built at ``<work>/cache`` and moved to
-``<work>/base``; a case gets a fresh copy of the entries it needs back at ``<work>/cache``, because
-some outputs record absolute paths inside the cache (the shard and GT indexes name the synth
-entry's frames), so entries only work at the path they were built at.
+a checkpoint), export-gt (2 parts) and evaluate-depth. It is built at ``<work>/build`` and moved to
+``<work>/base``; a case gets a fresh copy of the entries it needs at ``<work>/cache``. So every case
+also checks that entries work, and compare equal, at a cache root other than the one they were
+built at (no entry records its cache root: paths are relative to the dataset root).
 """
 
 from __future__ import annotations
@@ -112,6 +112,7 @@ class World:
         self.folder = folder
         self.manifest = write_manifest(folder / "m.yaml", manifest_body())
         self.base = folder / "base"
+        self.built_at = folder / "build"
         self.cache = folder / "cache"
         self.keys: dict[str, str] = resolve_keys(self.manifest, self.cache)
         self.timelines: dict[str, list[float]] = {}  # per stage: Poller.timeline() of the reference run
@@ -121,22 +122,22 @@ class World:
         from reliability.record import Result
         from reliability.watch import Poller
 
-        shutil.rmtree(self.cache, ignore_errors=True)
+        shutil.rmtree(self.built_at, ignore_errors=True)
         shutil.rmtree(self.base, ignore_errors=True)
-        polls = {s: Poller(self.cache / s / self.keys[s]) for s in STAGES}
+        polls = {s: Poller(self.built_at / s / self.keys[s]) for s in STAGES}
         t0 = time.perf_counter()
         with contextlib.ExitStack() as stack:
             for p in polls.values():
                 stack.enter_context(p)
-            res = cli("run", "evaluate-depth", "-m", str(self.manifest), "--cache-root", str(self.cache),
+            res = cli("run", "evaluate-depth", "-m", str(self.manifest), "--cache-root", str(self.built_at),
                       "--workers", "1")
         seconds = time.perf_counter() - t0
         for s, p in polls.items():
             self.timelines[s] = p.timeline() or []
         problems = [f"{s}: {p.problems}" for s, p in polls.items() if p.problems]
-        complete = all(self.entry(s, self.cache).is_complete() for s in STAGES)
+        complete = all(self.entry(s, self.built_at).is_complete() for s in STAGES)
         if complete:
-            self.cache.rename(self.base)
+            self.built_at.rename(self.base)
         checks = sum(p.checks for p in polls.values())
         ok = res.returncode == 0 and complete and not problems
         obs = (f"exit {res.returncode} in {seconds:.1f} s, every entry complete: {complete}; {checks} invariant "

@@ -6,11 +6,13 @@
 #   scripts/slurm-local.sh start      install if needed, write the config, start the daemons, wait for idle
 #   scripts/slurm-local.sh stop       stop the daemons this script started (by PID)
 #   scripts/slurm-local.sh status     daemons, sinfo, squeue
+#   scripts/slurm-local.sh conf       print the private config's path (clients: export SLURM_CONF=<it>)
 #   scripts/slurm-local.sh run-test   start, run tests/test_slurm.py with JDOF_SLURM_TEST=1 (with $PYTHON,
 #                                     else .venv/bin/python), stop (unless it was running before)
 #
-# State, logs and pid files live in $JDOF_SLURM_DIR (default /tmp/jdof-slurm). The config goes to
-# /etc/slurm/slurm.conf (where Debian's clients look), unless a foreign one is there: then we refuse.
+# State, logs, pid files and the config live in $JDOF_SLURM_DIR (default /tmp/jdof-slurm). The config
+# is private ($JDOF_SLURM_DIR/slurm.conf, given to the daemons with -f and to clients as SLURM_CONF),
+# on its own ports (6917/6918), so it runs beside a machine's own SLURM and never touches /etc/slurm.
 # Pitfalls handled here: the node is named `localhost` (slurmd -N, so it need not match hostname);
 # ReturnToService=2 so a restarted node comes back idle; /run/munge must exist and belong to munge;
 # the controller state is wiped on start (no stale jobs from a previous run); a requeued job may
@@ -19,7 +21,10 @@
 set -euo pipefail
 
 DIR="${JDOF_SLURM_DIR:-/tmp/jdof-slurm}"
-CONF=/etc/slurm/slurm.conf
+CONF="$DIR/slurm.conf"
+export SLURM_CONF="$CONF"  # every client command below talks to this cluster, not the system's
+CTLD_PORT="${JDOF_SLURM_CTLD_PORT:-6917}"
+SLURMD_PORT="${JDOF_SLURM_SLURMD_PORT:-6918}"
 MARK="# written by jdof-pipe scripts/slurm-local.sh"
 PIDS="$DIR/started.pids"
 # how long a requeued job waits before it may start again (SLURM's default: 120 s)
@@ -57,11 +62,13 @@ write_conf() {
   local cpus mem
   cpus=$(nproc)
   mem=$(slurmd -C | sed -n 's/.*RealMemory=\([0-9]*\).*/\1/p')
-  mkdir -p /etc/slurm
+  mkdir -p "$DIR"
   cat > "$CONF" <<CONF
 $MARK
 ClusterName=jdoflocal
 SlurmctldHost=localhost
+SlurmctldPort=$CTLD_PORT
+SlurmdPort=$SLURMD_PORT
 SlurmUser=root
 AuthType=auth/munge
 AuthInfo=cred_expire=$CRED_EXPIRE
@@ -105,8 +112,8 @@ do_start() {
     runuser -u munge -- /usr/sbin/munged
     cat /run/munge/munged.pid >> "$PIDS"
   fi
-  slurmctld
-  slurmd -N localhost
+  slurmctld -f "$CONF"
+  slurmd -f "$CONF" -N localhost
   for f in slurmctld slurmd; do
     for _ in $(seq 50); do [ -s "$DIR/$f.pid" ] && break; sleep 0.1; done
     cat "$DIR/$f.pid" >> "$PIDS"
@@ -146,7 +153,7 @@ do_run_test() {
   cd "$(dirname "$0")/.."
   local py="${PYTHON:-}"
   [ -n "$py" ] || { [ -x .venv/bin/python ] && py=.venv/bin/python || py=python3; }
-  JDOF_SLURM_TEST=1 "$py" -m pytest -q -s tests/test_slurm.py "$@" || rc=$?
+  JDOF_SLURM_TEST=1 SLURM_CONF="$CONF" "$py" -m pytest -q -s tests/test_slurm.py "$@" || rc=$?
   return $rc
 }
 
@@ -155,6 +162,7 @@ case "${1:-}" in
   start) do_start ;;
   stop) do_stop ;;
   status) do_status ;;
+  conf) echo "$CONF" ;;
   run-test) shift; do_run_test "$@" ;;
   *) sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//'; exit 2 ;;
 esac

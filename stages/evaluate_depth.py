@@ -105,7 +105,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     from jdof_pipe.evaluation import models
     from jdof_pipe.evaluation.constant import ConstantDepth
     from jdof_pipe.evaluation.depth_rows import DEPTH_ROW_SCHEMA, frame_row
-    from jdof_pipe.evaluation.gt_entry import index_rows, load_part
+    from jdof_pipe.evaluation.gt_entry import index_rows, load_part, with_image_paths
     from jdof_pipe.evaluation.trained import trained_model
 
     p = ctx.params
@@ -119,7 +119,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     if p["constant"] and protocol.median_scaling:
         predictors["constant"] = ConstantDepth(model.size)
     sample_keys = _sample_keys(ctx)
-    index = index_rows(gt_entry, part)
+    index = with_image_paths(gt_entry, index_rows(gt_entry, part))
     depths, masks = load_part(gt_entry, part)
     rows = []
     bs = p["batch_size"]

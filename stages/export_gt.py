@@ -87,14 +87,20 @@ def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
     return extra
 
 
+def _root(ctx: Context) -> Path:
+    """The dataset's root: the synth entry, else the manifest's folder (index paths are relative to it)."""
+    spec = _spec(ctx.manifest, ctx.params["dataset"], "export-gt")
+    return Path(ctx.inputs["dataset"].path) if "dataset" in ctx.inputs else Path(str(spec.root))
+
+
 def _frames(ctx: Context):
     from jdof_pipe.data.sources import split_file
     from jdof_pipe.data.splits import parse_split_file
     from jdof_pipe.evaluation.gt_frames import kitti_gt_frames, selection_gt_frames
 
     p = ctx.params
+    root = _root(ctx)
     spec = _spec(ctx.manifest, p["dataset"], "export-gt")
-    root = Path(ctx.inputs["dataset"].path) if "dataset" in ctx.inputs else Path(str(spec.root))
     if p["protocol"] == "depth_selection":
         frames, skipped = selection_gt_frames(root, p["subset"])
     else:
@@ -120,12 +126,14 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    from jdof_pipe.data.dataset_paths import relative_source
     from jdof_pipe.evaluation.gt_entry import INDEX_SCHEMA
     from jdof_pipe.evaluation.gt_load import load_dynamic_mask, load_gt_depth
     from jdof_pipe.npzio import save_npz
 
     p = ctx.params
     frames, _ = _frames(ctx)
+    root = _root(ctx)
     n = p["frames_per_part"]
     depths, masks, rows = {}, {}, []
     for f in frames[int(part) * n:(int(part) + 1) * n]:
@@ -135,7 +143,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
         if mask is not None:
             masks[f.key] = mask
         rows.append({"key": f.key, "part": part, "drive": f.drive, "frame": f.frame, "side": f.side,
-                     "image": f.image, "source": f.source, "height": depth.shape[0], "width": depth.shape[1],
+                     "image": relative_source(f.image, root), "source": relative_source(f.source, root), "height": depth.shape[0], "width": depth.shape[1],
                      "n_valid": int((depth > 0).sum()), "has_mask": mask is not None,
                      "n_dynamic": int((mask & (depth > 0)).sum()) if mask is not None else 0})
     save_npz(w.path(f"gt/{part}.npz"), depths)

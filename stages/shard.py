@@ -5,7 +5,8 @@ Inputs:    ``dataset`` -> the ``synth`` stage's entry when the dataset's format 
 Params:    see ``PARAMS`` (working size, stride, image format and quality, samples per shard, bad frames).
 Outputs:   ``shards/<part>.tar``   per sample ``<key>.prev.jpg, .cur.jpg, .next.jpg, .K.npy, .meta.json``
            ``index/<part>.parquet`` the part's triplet rows
-           ``triplets.parquet``    every triplet (key, dataset, drive, frame, side, paths, K, shard)
+           ``triplets.parquet``    every triplet (key, dataset, drive, frame, side, frame paths relative
+                                   to the dataset root, K, shard)
            ``shards.json``         ``[{path, count, keys}]`` (the streaming reader needs the counts)
            ``summary.json``        counts, triplets skipped for missing neighbours, bad frames skipped
 Resources: 1 cpu per part (JPEG encode); parts run in a process pool locally, as array tasks on SLURM.
@@ -62,13 +63,23 @@ def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
         raise UserError(f"{manifest.where('stages', 'shard', 'params', 'jpeg_quality')}: jpeg_quality must be <= 100")
 
 
+def _root(ctx: Context) -> Path:
+    """The dataset's root: the synth entry, else the manifest's folder (the index's frame paths are
+    relative to it, so the entry does not depend on where the cache lives)."""
+    from jdof_pipe.data.sources import dataset_spec
+
+    spec = dataset_spec(ctx.manifest, ctx.params["dataset"])
+    root = ctx.inputs["dataset"].path if "dataset" in ctx.inputs else spec.root
+    assert root is not None
+    return Path(root)
+
+
 def _triplets(ctx: Context):
     from jdof_pipe.data.sources import dataset_spec, enumerate_triplets
 
     p = ctx.params
     spec = dataset_spec(ctx.manifest, p["dataset"])
-    root = ctx.inputs["dataset"].path if "dataset" in ctx.inputs else spec.root
-    assert root is not None
+    root = _root(ctx)
     triplets, skipped = enumerate_triplets(ctx.manifest, spec, Path(root), p["split"], p["width"], p["height"],
                                            p["stride"])
     if not triplets:
@@ -96,12 +107,14 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     import pyarrow.parquet as pq
     from tqdm import tqdm
 
+    from jdof_pipe.data.dataset_paths import relative_source
     from jdof_pipe.data.frames import load_triplet
     from jdof_pipe.data.shardfmt import TripletSample
     from jdof_pipe.data.tarwriter import ShardWriter
 
     p = ctx.params
     triplets, _ = _triplets(ctx)
+    root = _root(ctx)
     n = _per_shard(p)
     mine = triplets[int(part) * n:(int(part) + 1) * n]
     rows, bad = [], []
@@ -117,7 +130,9 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
             meta = {"dataset": t.dataset, "drive": t.drive, "frame": t.frame, "side": t.side,
                     "orig_size": list(t.orig_size), "crop_box": list(t.crop_box)}
             tar.add(TripletSample(t.key, prev, cur, nxt, t.K_array(), meta))
-            rows.append(dict(t.to_row(), shard=f"shards/{part}.tar"))
+            row = t.to_row()
+            row.update({f: relative_source(row[f], root) for f in ("prev", "cur", "next")})
+            rows.append(dict(row, shard=f"shards/{part}.tar"))
     pq.write_table(pa.Table.from_pylist(rows, schema=_schema()), w.path(f"index/{part}.parquet"))
     w.path(f"bad/{part}.json").write_text(json.dumps(bad, indent=1) + "\n")
 
@@ -146,17 +161,34 @@ def _finalize(ctx: Context, w: PartWriter) -> None:
         name = f"shards/{p}.tar"
         shards.append({"path": name, "count": shard_col.count(name), "keys": [k for k, s in zip(keys, shard_col) if s == name]})
         bad += json.loads(ctx.entry.file(f"bad/{p}.json").read_text())
-    w.path("shards.json").write_text(json.dumps(shards, indent=1) + "\n")
     _, skipped = _triplets(ctx)
+    if not keys:
+        example = bad[0]["reason"] if bad else "none"
+        raise UserError(f"stage shard: every one of the {len(bad)} triplets was skipped as a bad frame "
+                        f"(on_bad_frame: skip), so the dataset is empty; e.g. {example}")
+    w.path("shards.json").write_text(json.dumps(shards, indent=1) + "\n")
     summary = {"triplets": len(keys), "shards": len(parts),
                "skipped_no_neighbour": len(skipped), "skipped": [dataclasses.asdict(s) for s in skipped],
                "bad_frames_skipped": len(bad), "bad_frames": bad}
     w.path("summary.json").write_text(json.dumps(summary, indent=1) + "\n")
 
 
+def _notes(entry: Any) -> list[str]:
+    """The skipped split entries and bad frames, one console line each kind (the lists: summary.json)."""
+    s = json.loads(entry.file("summary.json").read_text())
+    out = []
+    if s["skipped_no_neighbour"]:
+        out.append(f"skipped {s['skipped_no_neighbour']} split entries (e.g. {s['skipped'][0]['key']}: "
+                   f"{s['skipped'][0]['reason']}); the list is in {entry.file('summary.json')}")
+    if s["bad_frames_skipped"]:
+        out.append(f"skipped {s['bad_frames_skipped']} bad frames (e.g. {s['bad_frames'][0]['key']}); "
+                   f"the list is in {entry.file('summary.json')}")
+    return out
+
+
 STAGE = Stage(
     name="shard", version="1", doc=__doc__.splitlines()[0].split(": ", 1)[1],
     params=PARAMS, outputs=["triplets.parquet", "shards.json", "summary.json", "shards/*.tar", "index/*.parquet"],
     parts=_parts, run_part=_run_part, finalize=_finalize, inputs=_inputs, key_extra=_key_extra,
-    validate=_validate, resources=Resources(cpus=1, mem="4G", time="02:00:00"),
+    validate=_validate, notes=_notes, resources=Resources(cpus=1, mem="4G", time="02:00:00"),
 )

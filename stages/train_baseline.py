@@ -4,7 +4,8 @@ Inputs:    ``shards`` -> the ``shard`` stage's entry (the same shards as ``train
 Params:    ``train``'s (``stages/train.py``), taken from the manifest's ``train`` section (the same
            budget: epochs, steps, batch, learning rates, widths, seed offset) with this section's
            values on top; ``method`` is not inherited and is ``monodepth2`` (no segmentation: min
-           reprojection + auto-mask over t-1 and t+1, edge-aware smoothness), nor is ``mask_dynamic``.
+           reprojection + auto-mask over t-1 and t+1, edge-aware smoothness), nor are ``mask_dynamic``
+           and lambda (``flow_weight``, ``flow_weight_warmup_epochs``), which monodepth2 does not use.
 Outputs:   as ``train``: ``checkpoint.pt``, ``flownet.pt``, ``metrics.csv``, ``curves.png``, ``summary.json``.
            ``evaluate-depth`` scores it as model ``monodepth2`` when the manifest has this stage.
 Resources: as ``train``.
@@ -23,6 +24,6 @@ PARAMS = {**TRAIN_PARAMS, "method": Param("monodepth2", str, "the baseline: mono
                                           "auto-mask over t-1 and t+1, smoothness)", choices=("monodepth2",))}
 
 STAGE = dataclasses.replace(
-    TRAIN, name="train-baseline", version="1", params=PARAMS, params_from="train", not_inherited=("method", "mask_dynamic"),
+    TRAIN, name="train-baseline", version="1", params=PARAMS, params_from="train", not_inherited=("method", "mask_dynamic", "flow_weight", "flow_weight_warmup_epochs"),
     doc="the monodepth2 baseline at train's budget, on the same shards (evaluated as model monodepth2)",
 )

@@ -13,6 +13,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from jdof_pipe.evaluation.gt_entry import with_image_paths
+
 from jdof_pipe.cache.entry import Entry
 from jdof_pipe.data.frames import read_rgb
 from jdof_pipe.data.kitti import read_depth_png
@@ -39,7 +41,7 @@ class GTPredictor:
         masks: dict[str, np.ndarray] = {}
         for part in gt_entry.parts():
             masks.update(load_npz(gt_entry.file(f"masks/{part}.npz")))
-        for r in pq.read_table(gt_entry.file("index.parquet")).to_pylist():
+        for r in with_image_paths(gt_entry, pq.read_table(gt_entry.file("index.parquet")).to_pylist()):
             image = Path(r["image"])
             dense = read_depth_png(image.parents[2] / "proj_depth/groundtruth/image_02" / image.name)
             depth = np.where(dense > 0, transform(dense, masks[r["key"]].astype(bool)), SKY)
@@ -94,7 +96,7 @@ def test_scaled_predictor_with_and_without_median_scaling(world: Path, monkeypat
 
     summary, rows, nodes = _evaluate(world, monkeypatch, BENCH, {"median_scaling": False}, lambda d, m: 2.0 * d)
     expected = []
-    for r in pq.read_table(nodes["export-gt"].entry.file("index.parquet")).to_pylist():
+    for r in with_image_paths(nodes["export-gt"].entry, pq.read_table(nodes["export-gt"].entry.file("index.parquet")).to_pylist()):
         image = Path(r["image"])
         g = read_depth_png(image.parents[2] / "proj_depth/groundtruth/image_02" / image.name).astype(np.float64)
         g = g[g > 0]  # benchmark: every GT pixel, no upper bound on the GT
@@ -110,7 +112,7 @@ def test_scaled_predictor_with_and_without_median_scaling(world: Path, monkeypat
 def test_constant_depth_scores_each_frames_gt_median(world: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     summary, rows, nodes = _evaluate(world, monkeypatch, BENCH, {"max_depth": 20.0}, lambda d, m: d)
     expected = []
-    for r in pq.read_table(nodes["export-gt"].entry.file("index.parquet")).to_pylist():
+    for r in with_image_paths(nodes["export-gt"].entry, pq.read_table(nodes["export-gt"].entry.file("index.parquet")).to_pylist()):
         image = Path(r["image"])
         g = read_depth_png(image.parents[2] / "proj_depth/groundtruth/image_02" / image.name).astype(np.float64)
         g = g[g > 0]  # benchmark: every GT pixel
@@ -167,7 +169,7 @@ def test_untrained_baseline_is_the_seeded_initial_net(world: Path) -> None:
     predictor = DepthPredictor(tiny_nets(3).depth.eval(), cfg.min_depth, cfg.max_depth, (128, 48),
                                __import__("torch").device("cpu"))
     gt_entry = nodes["export-gt"].entry
-    index = pq.read_table(gt_entry.file("index.parquet")).to_pylist()
+    index = with_image_paths(gt_entry, pq.read_table(gt_entry.file("index.parquet")).to_pylist())
     gt = load_npz(gt_entry.file(f"gt/{index[0]['part']}.npz"))[index[0]["key"]]
     (disp,) = predictor([read_rgb(index[0]["image"])])
     errors, ratio = benchmark_frame_errors(gt, disp)
@@ -194,7 +196,7 @@ def test_working_size_comes_from_the_shards(world: Path, tmp_path: Path) -> None
     lonely = Entry(tmp_path, "train", "k")
     lonely.path.mkdir(parents=True)
     (lonely.path / "checkpoint.pt").write_bytes(b"x")
-    (lonely.path / "meta.json").write_text(json.dumps({"params": {}, "inputs": {}}))
+    (lonely.path / "meta.json").write_text(json.dumps({"params": {}, "inputs": {}, "parts": []}))
     with pytest.raises(UserError, match="working size"):
         trained_model(lonely, 0)
 

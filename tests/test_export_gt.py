@@ -12,6 +12,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from jdof_pipe.evaluation.gt_entry import with_image_paths
+
 from tests.eval_world import run_stages, write_manifest
 from jdof_pipe.data.kitti import generate_depth_map, read_depth_png
 from jdof_pipe.errors import UserError
@@ -59,7 +61,10 @@ def test_benchmark_gt_is_the_annotated_png(exported: dict) -> None:
     index = pq.read_table(entry.file("index.parquet")).to_pylist()
     assert [r["key"] for r in index] == [_key(f) for f in FRAMES]
     assert [r["n_valid"] for r in index] == [int((gt[_key(f)] > 0).sum()) for f in FRAMES]
-    assert all(Path(r["image"]).is_file() and r["image"].endswith(f"{r['frame']:010d}.png") for r in index)
+    # paths relative to the dataset root (the entry does not depend on where the cache lives)
+    assert all(not Path(r["image"]).is_absolute() and (world / r["image"]).is_file()
+               and r["image"].endswith(f"{r['frame']:010d}.png") for r in index)
+    assert [Path(r["image"]) for r in with_image_paths(entry, index)] == [world / r["image"] for r in index]
 
 
 def test_eigen_gt_is_velodyne_agreeing_with_exact_depth(exported: dict) -> None:

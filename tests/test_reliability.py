@@ -51,8 +51,14 @@ def test_quick_suite_passes_every_case(tmp_path: Path) -> None:
     assert res.returncode == 0 and not failed, "\n".join(failed) or res.stderr[-3000:]
     groups = {r["group"] for r in rows}
     assert groups == {"kill", "corrupt", "input", "concurrency", "security"}
-    killed = {r["case"].rsplit("-", 1)[0] for r in rows if r["group"] == "kill" and r["seed"] is not None}
+    killed = {r["case"].rsplit("-", 1)[0] for r in rows if r["case"].startswith("kill-") and r["seed"] is not None}
     assert killed == {"kill-shard", "kill-flow", "kill-segment", "kill-evaluate-depth"}
+    signalled = {r["case"] for r in rows if r["case"].startswith(("sigint-", "sigterm-"))}
+    assert signalled == {"sigint-shard", "sigterm-shard", "sigint-segment", "sigterm-segment"}
+    cases = {r["case"] for r in rows}  # issue #19: hostile input, integrity of what a stage reads, relocation
+    assert {"input-yaml-alias-bomb", "input-yaml-duplicate-key", "input-velodyne-zero-byte", "input-all-frames-bad",
+            "input-split-some-missing", "corrupt-meta-unreadable", "corrupt-input-flip", "corrupt-stale-downstream",
+            "corrupt-relocated"} <= cases
     assert all(r["seed"] is not None for r in rows if r["case"].startswith(("kill-", "corrupt-", "sweep-")))
     text = out.read_text()
     passed = sum(r["status"] == "pass" for r in rows)

@@ -232,7 +232,7 @@ TINY = {"seed": 3, "deterministic": True, "workers": 1, "datasets": {"synthetic"
 
 
 def _cluster_up() -> bool:
-    if shutil.which("scontrol") is None:
+    if shutil.which("scontrol") is None or not Path(os.environ["SLURM_CONF"]).is_file():
         return False
     res = subprocess.run(["scontrol", "ping"], capture_output=True, text=True)
     return res.returncode == 0 and "UP" in res.stdout
@@ -240,9 +240,16 @@ def _cluster_up() -> bool:
 
 @pytest.fixture(scope="module")
 def cluster():
-    """A running cluster: the one ``.ci/run`` started, else ours (stopped by PID afterwards)."""
+    """A running cluster: the one ``.ci/run`` started, else ours (stopped by PID afterwards). It runs
+    on the script's private config (``SLURM_CONF``, own ports), never the machine's /etc/slurm."""
     if os.environ.get("JDOF_SLURM_TEST") != "1":
         pytest.skip("real SLURM test: set JDOF_SLURM_TEST=1 (needs root + apt; scripts/slurm-local.sh run-test)")
+    conf = subprocess.run(["bash", str(SLURM_SCRIPT), "conf"], capture_output=True, text=True, check=True)
+    assert not conf.stdout.strip().startswith("/etc/")
+    system = Path("/etc/slurm/slurm.conf")
+    system_before = system.read_bytes() if system.is_file() else None  # a machine's own SLURM: left alone
+    saved = os.environ.get("SLURM_CONF")
+    os.environ["SLURM_CONF"] = conf.stdout.strip()  # the library's sbatch/squeue/scontrol calls inherit it
     started = not _cluster_up()
     t0 = time.perf_counter()
     if started:
@@ -252,6 +259,11 @@ def cluster():
     yield
     if started:
         subprocess.run(["bash", str(SLURM_SCRIPT), "stop"], capture_output=True, text=True, timeout=120)
+    assert (system.read_bytes() if system.is_file() else None) == system_before
+    if saved is None:
+        os.environ.pop("SLURM_CONF", None)
+    else:
+        os.environ["SLURM_CONF"] = saved
 
 
 def _jdof() -> list[str]:

@@ -3,7 +3,9 @@
 Layout::
 
     meta.json            stage, key, params, inputs, code version, created, host, parts, status
-    parts/<part>.json    completion marker: {files: {rel: sha256}, bytes, seconds, host}
+    parts/<part>.json    completion marker: {files: {rel: sha256}, bytes, seconds, host, read}
+                         (read: {"stage/key": digest} of the input files the part was built from,
+                         jdof_pipe.cache.reads)
     parts/_final.json    marker of the files ``finalize`` wrote
     <data files>         at the entry-relative paths the stage asked for
     .staging/            private per-attempt folders (removed on commit; stale ones on retry)
@@ -56,11 +58,23 @@ class Entry:
 
     def meta(self) -> dict[str, Any] | None:
         try:
-            return json.loads(self.meta_path.read_text())
+            meta = json.loads(self.meta_path.read_text())
         except FileNotFoundError:
             return None
         except (json.JSONDecodeError, UnicodeDecodeError):
-            raise UserError(f"{self.meta_path}: corrupt cache metadata (run `jdof-pipe cache verify`)") from None
+            meta = None
+        if not isinstance(meta, dict) or not isinstance(meta.get("parts"), list):
+            raise UserError(f"{self.meta_path}: corrupt cache metadata "
+                            "(`jdof-pipe cache verify --repair` removes the entry)")
+        return meta
+
+    def meta_problem(self) -> str | None:
+        """Why ``meta.json`` exists but cannot be read (None when it is fine or absent)."""
+        try:
+            self.meta()
+        except UserError:
+            return "meta.json is unreadable"
+        return None
 
     def create(self, meta: dict[str, Any]) -> dict[str, Any]:
         """Write ``meta.json`` (status partial) unless it exists; return the meta on disk."""
@@ -161,8 +175,9 @@ class Entry:
                         removed += 1
         return removed
 
-    def commit_part(self, writer: PartWriter, seconds: float) -> dict[str, Any]:
-        """Move the staged files into place (fsync + rename each), then write the marker."""
+    def commit_part(self, writer: PartWriter, seconds: float, read: dict[str, str] | None = None) -> dict[str, Any]:
+        """Move the staged files into place (fsync + rename each), then write the marker (``read``:
+        the digests of the input files the part was built from)."""
         files: dict[str, str] = {}
         total = 0
         dirs: set[Path] = set()
@@ -185,6 +200,8 @@ class Entry:
             fsync_dir(d)
         marker = {"part": writer.part, "files": files, "bytes": total, "seconds": round(seconds, 3),
                   "host": socket.gethostname(), "created": now_iso()}
+        if read:
+            marker["read"] = dict(sorted(read.items()))
         write_json(self.marker_path(writer.part), marker)
         shutil.rmtree(writer.staging, ignore_errors=True)
         return marker
@@ -210,15 +227,17 @@ class Entry:
                     bad.append((str(path), "checksum mismatch"))
         return bad
 
-    def repair(self) -> list[str]:
-        """Forget every part with a missing or changed file (and the finalize step, which read them),
-        so that the next ``run`` rebuilds exactly those parts. Returns the parts dropped."""
+    def repair(self, stale_parts: set[str] = frozenset()) -> list[str]:  # type: ignore[assignment]
+        """Forget every part with a missing or changed file, and the ``stale_parts`` (built from
+        input bytes that have changed since), and the finalize step, which read them, so that the
+        next ``run`` rebuilds exactly those parts. Returns the parts dropped."""
         bad_files = {path for path, _ in self.verify()}
         dropped = []
         for part in sorted(self.done_parts()) + [FINAL]:
             marker = self.marker(part)
             corrupt_marker = marker is None and self.marker_path(part).exists()
-            if corrupt_marker or any(str(self.path / rel) in bad_files for rel in (marker or {}).get("files", {})):
+            if corrupt_marker or part in stale_parts or any(
+                    str(self.path / rel) in bad_files for rel in (marker or {}).get("files", {})):
                 dropped.append(part)
         if dropped:
             with PartLock(self.path / ".locks" / "_meta.lock", blocking=True):

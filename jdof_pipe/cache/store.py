@@ -29,9 +29,21 @@ def remove_entry(entry: Entry) -> None:
     shutil.rmtree(trash, ignore_errors=True)
 
 
+def quarantine_entry(entry: Entry) -> Path:
+    """Move an entry whose metadata is unreadable out of the cache, to ``<root>/.quarantine/``, where
+    a user can still look at it; the next run rebuilds it under its key. Returns where it went."""
+    dest = entry.root / ".quarantine" / f"{entry.stage}-{entry.key}-{uuid.uuid4().hex[:8]}"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    entry.path.rename(dest)
+    return dest
+
+
 def produced(entry: Entry) -> list[tuple[str, str]]:
     """``(stage, key)`` of the entries ``entry`` made while it ran (the trainer's mask refreshes): the
-    ``produces`` list of its ``summary.json``, which completion copies into meta's ``summary``."""
+    ``produces`` list of its ``summary.json``, which completion copies into meta's ``summary``.
+    An unreadable entry produced nothing that can be known."""
+    if entry.meta_problem():
+        return []
     summary = (entry.meta() or {}).get("summary") or {}
     return [(str(s), str(k)) for s, k in summary.get("produces", [])]
 

@@ -9,7 +9,8 @@ from pathlib import Path
 import click
 
 from jdof_pipe.cache.entry import Entry
-from jdof_pipe.cache.store import iter_entries, remove_entry, unreferenced
+from jdof_pipe.cache.reads import stale_reads
+from jdof_pipe.cache.store import iter_entries, quarantine_entry, remove_entry, unreferenced
 from jdof_pipe.cli.common import cache_root_option, default_cache_root, open_manifest
 from jdof_pipe.errors import UserError
 
@@ -20,7 +21,7 @@ def cache() -> None:
 
 
 def _summary(e: Entry) -> dict:
-    meta = e.meta() or {}
+    meta = {"status": "unreadable"} if e.meta_problem() else (e.meta() or {})
     parts = meta.get("parts", [])
     return {"stage": e.stage, "key": e.key, "status": meta.get("status"), "parts_done": len(e.done_parts()),
             "parts": len(parts), "created": meta.get("created"), "host": meta.get("host"),
@@ -48,8 +49,12 @@ def ls(cache_root: Path | None, as_json: bool) -> None:
     if not rows:
         click.echo(f"(no entries under {root})")
     for r in rows:
-        click.echo(f"{r['stage']:<16} {r['key']}  {r['status']:<9} {r['parts_done']:>4}/{r['parts']:<4} "
+        click.echo(f"{r['stage']:<16} {r['key']}  {r['status']:<10} {r['parts_done']:>4}/{r['parts']:<4} "
                    f"{_human(r['bytes']):>10}  {r['created']}")
+    for r in rows:
+        if r["status"] == "unreadable":
+            click.echo(f"warning: {r['path']}/meta.json is unreadable; `jdof-pipe cache verify --repair` "
+                       "moves the entry aside (and `run` rebuilds it)", err=True)
 
 
 def _entry(root: Path, ref: str) -> Entry:
@@ -80,28 +85,44 @@ def show(ref: str, cache_root: Path | None) -> None:
 @cache_root_option
 @click.option("--repair", is_flag=True, help="Forget the damaged parts so that `run` rebuilds only those.")
 def verify(manifest_path: Path | None, cache_root: Path | None, repair: bool) -> None:
-    """Re-hash every committed file; exit 1 naming each missing or changed file.
+    """Re-hash every committed file; exit 1 naming each missing or changed file, each unreadable
+    meta.json, and each part built from input files that have changed since (its marker records
+    what it read).
 
-    With --repair the parts holding bad files are marked missing (the entry becomes partial) and
-    the next `jdof-pipe run` rebuilds exactly them; the exit code is still 1 when anything was bad.
+    With --repair the parts holding bad files, and the parts built from changed inputs, are marked
+    missing (the entry becomes partial) and the next `jdof-pipe run` rebuilds exactly them; an
+    entry with an unreadable meta.json is moved to <cache>/.quarantine/. The exit code is still 1
+    when anything was bad.
     """
     if manifest_path is not None:
         from jdof_pipe.resolve import resolve
 
         manifest, registry = open_manifest(manifest_path, cache_root)
-        entries = [n.entry for n in resolve(manifest, registry).values() if n.entry.meta() is not None]
+        entries = [n.entry for n in resolve(manifest, registry).values() if n.entry.meta_path.exists()]
     else:
         entries = list(iter_entries(default_cache_root(cache_root)))
     bad = []
     n_files = 0
+    unreadable = [e for e in entries if e.meta_problem()]
+    stale: dict[str, set[str]] = {}
     for e in entries:
+        if e in unreadable:
+            bad.append((str(e.meta_path), "corrupt metadata (not the JSON the runner wrote)"))
+            continue
         n_files += len(e.files())
         bad += e.verify()
+        for part, ref in stale_reads(e):
+            stale.setdefault(f"{e.stage}/{e.key}", set()).add(part)
+            bad.append((f"{e.path} part {part}", f"built from {ref}, whose files have changed since"))
     for path, problem in bad:
         click.echo(f"BAD {path}: {problem}")
     if repair and bad:
+        for e in unreadable:
+            click.echo(f"repaired {e.stage}/{e.key}: moved to {quarantine_entry(e)}; `run` rebuilds it")
         for e in entries:
-            dropped = e.repair()
+            if e in unreadable:
+                continue
+            dropped = e.repair(stale.get(f"{e.stage}/{e.key}", set()))
             if dropped:
                 click.echo(f"repaired {e.stage}/{e.key}: parts {', '.join(dropped)} will be rebuilt by `run`")
     click.echo(f"verified {len(entries)} entries, {n_files} files: {len(bad)} bad")

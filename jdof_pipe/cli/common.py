@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from pathlib import Path
 from typing import Any
 
 import click
 
-from jdof_pipe.errors import StageFailed, UserError
+from jdof_pipe.errors import Interrupted, StageFailed, UserError
 from jdof_pipe.manifest import Manifest, load_manifest
 from jdof_pipe.registry import Registry
 
@@ -19,10 +20,31 @@ from jdof_pipe.registry import Registry
 os.environ.setdefault("OPENCV_LOG_LEVEL", "SILENT")
 
 
+RESUME_HINT = "rerun the same command to resume (finished parts are kept; nothing half-written is visible)"
+
+
+def _raise_interrupted(signum: int, frame: Any) -> None:
+    raise Interrupted(signum)
+
+
 class Group(click.Group):
-    """A click group that turns :class:`UserError` into one line + exit 2 and a failed stage into exit 1."""
+    """A click group that turns :class:`UserError` into one line + exit 2, a failed stage into exit 1,
+    and SIGINT / SIGTERM into one line + exit 130 / 143 (128 + the signal's number)."""
 
     def invoke(self, ctx: click.Context) -> Any:
+        if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+            signal.signal(signal.SIGTERM, _raise_interrupted)
+        stopped_by = None
+        try:
+            return self._invoke(ctx)
+        except KeyboardInterrupt:
+            stopped_by = signal.SIGINT
+        except Interrupted as exc:
+            stopped_by = signal.Signals(exc.signum)
+        click.echo(f"interrupted ({stopped_by.name}): {RESUME_HINT}", err=True)
+        sys.exit(128 + stopped_by)
+
+    def _invoke(self, ctx: click.Context) -> Any:
         try:
             return super().invoke(ctx)
         except UserError as exc:

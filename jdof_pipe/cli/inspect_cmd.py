@@ -55,7 +55,10 @@ def show_sample(key: str, manifest_path: Path, cache_root: Path | None, out: Pat
         labels = load_npz(entries["segment"].file(f"labels/{part}.npz"))[key]
         panels.append(overlay_labels(sample["cur"], labels))
         click.echo(f"{key}: {int(labels.max())} dynamic region(s)")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"{out}: cannot create its folder ({exc.strerror or exc})") from None
     if not cv2.imwrite(str(out), cv2.cvtColor(side_by_side(panels), cv2.COLOR_RGB2BGR)):
         raise UserError(f"{out}: cannot write the PNG")
     click.echo(f"wrote {out} ({len(panels)} panels: frame{', flow' if 'flow' in entries else ''}"

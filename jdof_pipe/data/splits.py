@@ -43,11 +43,14 @@ def _safe_folder(folder: str) -> bool:
     return len(parts) == 2 and all(_NAME.fullmatch(p) and p not in (".", "..") for p in parts)
 
 
-def parse_split_line(line: str, where: str) -> SplitEntry:
-    """One non-blank line -> :class:`SplitEntry`; ``where`` (``file:line``) names it in errors."""
+def parse_split_line(line: str, where: str, quote: bool = True) -> SplitEntry:
+    """One non-blank line -> :class:`SplitEntry`; ``where`` (``file:line``) names it in errors.
+    ``quote: False`` keeps the line's text out of the message (the first line of a file that may not
+    be a split file at all: its content is not echoed back)."""
     fields = line.split()
     if len(fields) != 3:
-        raise UserError(f"{where}: expected '<date>/<drive> <frame> l|r', got {line.strip()[:80]!r}")
+        got = f", got {line.strip()[:80]!r}" if quote else " (is this a split file?)"
+        raise UserError(f"{where}: expected '<date>/<drive> <frame> l|r'{got}")
     folder, frame, side = fields
     if not _safe_folder(folder):
         raise UserError(
@@ -69,11 +72,10 @@ def parse_split_file(path: str | Path) -> list[SplitEntry]:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
         raise UserError(f"{path}: not a text split file ({exc})") from None
-    entries = [
-        parse_split_line(line, f"{path}:{n}")
-        for n, line in enumerate(text.splitlines(), start=1)
-        if line.strip()
-    ]
+    entries: list[SplitEntry] = []
+    for n, line in enumerate(text.splitlines(), start=1):
+        if line.strip():
+            entries.append(parse_split_line(line, f"{path}:{n}", quote=bool(entries)))
     if not entries:
         raise UserError(f"{path}: split file has no entries")
     return entries

@@ -135,7 +135,7 @@ def enumerate_kitti_triplets(
         paths = [find_image(drive, e.frame + d, e.side) if e.frame + d >= 0 else None for d in offsets]
         missing = [f"t{d:+d}" if d else "t" for d, p in zip(offsets, paths) if p is None]
         if missing:
-            skipped.append(Skipped(key, f"missing frame {', '.join(missing)} in {drive}"))
+            skipped.append(Skipped(key, f"missing frame {', '.join(missing)} in {e.folder} (under the dataset root)"))
             continue
         if (e.date, e.side) not in intrinsics:
             intrinsics[(e.date, e.side)] = kitti_intrinsics(date_dir(root, e.date), e.side, size)

@@ -20,6 +20,8 @@ def load_velodyne_points(path: str | Path) -> np.ndarray:
     if not path.is_file():
         raise UserError(f"{path}: velodyne file not found")
     nbytes = path.stat().st_size
+    if nbytes == 0:
+        raise UserError(f"{path}: velodyne file is empty (0 bytes; a scan has points)")
     if nbytes % 16:
         raise UserError(f"{path}: size {nbytes} bytes is not a multiple of 16 (float32 x, y, z, r)")
     return np.fromfile(path, dtype="<f4").reshape(-1, 4)
@@ -52,6 +54,9 @@ def generate_depth_map(
     inside = (col >= 0) & (row >= 0) & (col < w) & (row < h)
     lin = row[inside].astype(np.int64) * w + col[inside].astype(np.int64)
     value = value[inside]
+    if not len(value):
+        raise UserError(f"{velo_path}: none of its {len(velo)} forward points projects into camera {cam} "
+                        f"(a damaged scan, or the calibration in {calib_dir} does not belong to it)")
     order = np.lexsort((value, lin))  # by pixel, then by value: the first of each pixel wins
     lin, value = lin[order], value[order]
     first = np.ones(len(lin), dtype=bool)

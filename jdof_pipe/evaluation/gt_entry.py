@@ -4,7 +4,8 @@ Layout (written by ``stages/export_gt.py``)::
 
     gt/<part>.npz        {sample key: (H, W) float32 depth, 0 = no GT}
     masks/<part>.npz     {sample key: (H, W) bool dynamic pixels} (only frames that have one)
-    index/<part>.parquet, index.parquet   a row per frame (INDEX_SCHEMA)
+    index/<part>.parquet, index.parquet   a row per frame (INDEX_SCHEMA); ``image`` and ``source``
+                                          relative to the dataset root (jdof_pipe.data.dataset_paths)
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 import pyarrow as pa
 
 from jdof_pipe.cache.entry import Entry
+from jdof_pipe.data.dataset_paths import dataset_root, resolve_source
 from jdof_pipe.npzio import load_npz
 from jdof_pipe.parquetio import read_table
 
@@ -44,3 +46,10 @@ def load_part(entry: Entry, part: str) -> tuple[dict[str, np.ndarray], dict[str,
     mask_file = entry.file(f"masks/{part}.npz")
     masks = load_npz(mask_file) if mask_file.is_file() else {}
     return depths, {k: v.astype(bool) for k, v in masks.items()}
+
+
+def with_image_paths(entry: Entry, rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``rows`` with ``image`` and ``source`` as paths to open (resolved against the dataset root)."""
+    root = dataset_root(entry)
+    return [dict(r, image=str(resolve_source(r["image"], root)), source=str(resolve_source(r["source"], root)))
+            for r in rows]

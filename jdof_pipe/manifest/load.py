@@ -135,6 +135,8 @@ def load_manifest(path: str | Path, registry: Any, cache_root: str | Path | None
     ck.known(data, list(TOP_LEVEL), ())
     for k, v in data.items():
         ck.typed(v, TOP_LEVEL[k][0], (k,), TOP_LEVEL[k][1])
+    if data.get("workers") is not None and data["workers"] < 1:
+        raise ck.fail(("workers",), f"expected an integer >= 1 (local process-pool size), got {data['workers']!r}")
 
     datasets: dict[str, DatasetSpec] = {}
     for name, spec in ck.mapping(data.get("datasets"), ("datasets",)).items():

@@ -42,7 +42,7 @@ class TaskPlan:
 def known_parts(node: Node, nodes: Mapping[str, Node], manifest: Manifest) -> list[str] | None:
     """The entry's recorded parts, else the stage's ``parts(ctx)`` when every input is complete,
     else None (a stage's ``parts`` may read its inputs, which would be absent or partial)."""
-    meta = node.entry.meta()
+    meta = None if node.entry.meta_problem() else node.entry.meta()
     if meta is not None:
         return list(meta["parts"])
     inputs = {role: nodes[up].entry for role, up in node.inputs.items()}
