@@ -44,7 +44,8 @@ from jdof_pipe.models import JointNets  # noqa: E402
 from jdof_pipe.npzio import save_npz  # noqa: E402
 from jdof_pipe.train.batch import collate, to_device  # noqa: E402
 from jdof_pipe.train.config import TrainConfig  # noqa: E402
-from jdof_pipe.train.ddp import DistEnv, autocast, place, resolve_device  # noqa: E402
+from jdof_pipe.device import resolve_device  # noqa: E402
+from jdof_pipe.train.ddp import DistEnv, autocast, place  # noqa: E402
 from jdof_pipe.train.epoch import Trainer, run_epoch  # noqa: E402
 from jdof_pipe.train.malloc import keep_freed_memory  # noqa: E402
 from jdof_pipe.train.nets import plain  # noqa: E402

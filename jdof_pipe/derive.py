@@ -24,7 +24,7 @@ def build_entry(manifest: Manifest, stage: str, overrides: dict[str, Any], input
     registry = registry or Registry.from_entry_points()
     node = derived_node(manifest, registry, stage, overrides, inputs)
     run_node(node, inputs, manifest, shard_index=shard_index, num_shards=num_shards, workers=workers,
-             pooled=False, echo=lambda _: None)
+             pooled=False, echo=lambda _: None, registry=registry)
     if wait_complete and not node.entry.is_complete():
-        run_node(node, inputs, manifest, workers=workers, pooled=False, echo=lambda _: None)
+        run_node(node, inputs, manifest, workers=workers, pooled=False, echo=lambda _: None, registry=registry)
     return node.entry

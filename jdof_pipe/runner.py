@@ -3,36 +3,28 @@
 ``run(manifest, registry, targets)`` walks the resolved DAG in topological order. For each stage
 whose entry is not complete it computes (or reads back) the part list, builds the parts this
 process owns (``index % num_shards == shard_index``) in a process pool (forkserver) with a tqdm bar,
-then, once every part exists, runs ``finalize`` and marks the entry complete. Each part is built
-under a per-part flock, so concurrent runs never build the same part twice at once.
+then, once every part exists, runs ``finalize`` and marks the entry complete. How one part is
+built (its lock, its input check, the pool) is :mod:`jdof_pipe.build`.
 """
 
 from __future__ import annotations
 
-import errno
-import multiprocessing as mp
 import os
-import shutil
-import sys
-import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from tqdm import tqdm
 
+from jdof_pipe.build import DISK_FULL, build_parts, build_part
 from jdof_pipe.cache.entry import FINAL, Entry
-from jdof_pipe.cache.reads import check_reads
 from jdof_pipe.cache.store import quarantine_entry, remove_entry
-from jdof_pipe.errors import Interrupted, StageFailed, UserError
+from jdof_pipe.errors import UserError
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.registry import Registry
 from jdof_pipe.resolve import Node, resolve
 from jdof_pipe.stage import Context
 
 Echo = Callable[[str], None]
-DISK_FULL = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)  # no space, file-size limit, quota
 
 
 @dataclass
@@ -45,134 +37,17 @@ class StageReport:
     complete: bool = False
 
 
-def make_context(node: Node, inputs: dict[str, Entry], manifest: Manifest) -> Context:
+def make_context(node: Node, inputs: dict[str, Entry], manifest: Manifest,
+                 registry: Registry | None = None) -> Context:
     """The stage's context. Only a ``seeded`` stage (its key holds the seed) sees the manifest seed;
     every other stage runs with seed 0, so its output cannot depend on a seed its key lacks."""
     seed = manifest.seed if node.stage.seeded else 0
-    return Context(node.stage, node.params, manifest, inputs, node.entry, seed, manifest.deterministic)
-
-
-def ddp_rank() -> tuple[int, int]:
-    """``(rank, world_size)`` from torchrun's environment (``(0, 1)`` outside torchrun)."""
-    return int(os.environ.get("RANK", "0")), int(os.environ.get("WORLD_SIZE", "1"))
-
-
-def _build_part_follower(ctx: Context, part: str) -> str:
-    """A non-zero DDP rank of a distributed stage: run the part's code, commit nothing."""
-    import tempfile
-
-    from jdof_pipe.stage import PartWriter
-
-    if ctx.entry.marker(part) is not None:
-        return "done"
-    with tempfile.TemporaryDirectory(prefix=f"jdof-rank{ddp_rank()[0]}-") as tmp:
-        ctx.stage.run_part(ctx, part, PartWriter(Path(tmp), part))
-    return "built"
-
-
-def build_part(ctx: Context, part: str, wait: bool = False) -> str:
-    """Build one part under its lock: returns ``built``, ``done`` (already there) or ``busy``."""
-    if ctx.stage.distributed and part != FINAL and ddp_rank()[0] != 0:
-        return _build_part_follower(ctx, part)
-    entry = ctx.entry
-    lock = entry.lock(part)
-    lock.blocking = wait
-    with lock:
-        if not lock.acquired:
-            return "busy"
-        if entry.marker(part) is not None:
-            return "done"
-        read = check_reads(ctx.stage.name, part, ctx.inputs)  # nothing is built on damaged bytes
-        writer = entry.start_part(part)
-        t0 = time.perf_counter()
-        try:
-            if part == FINAL:
-                assert ctx.stage.finalize is not None
-                ctx.stage.finalize(ctx, writer)
-            else:
-                ctx.stage.run_part(ctx, part, writer)
-            entry.commit_part(writer, time.perf_counter() - t0, read)
-        except BaseException as exc:
-            shutil.rmtree(writer.staging, ignore_errors=True)
-            if isinstance(exc, OSError) and exc.errno in DISK_FULL:
-                what = exc.filename or f"its files in {entry.path}"
-                raise UserError(f"stage {ctx.stage.name} part {part}: {os.strerror(exc.errno)} while writing {what}; "
-                                "the part was discarded (free space or raise the limit, then rerun)") from None
-            raise
-    return "built"
-
-
-def _pool_job(stage_name: str, ctx_fields: tuple, part: str) -> tuple[str, str]:
-    """Process-pool entry point: re-load the stage from the registry (stages are not pickled)."""
-    from jdof_pipe.determinism import configure
-
-    stage = Registry.from_entry_points().get(stage_name)
-    ctx = Context(stage, *ctx_fields)
-    configure(ctx.deterministic, ctx.seed)
-    return part, build_part(ctx, part)
-
-
-def _ctx_fields(ctx: Context) -> tuple:
-    return (ctx.params, ctx.manifest, ctx.inputs, ctx.entry, ctx.seed, ctx.deterministic, ctx.extra)
-
-
-_TRACKER_QUIET = "ignore:resource_tracker:UserWarning"
-
-
-def _stop_pool_workers(pool: ProcessPoolExecutor) -> None:
-    """On an interrupt, end the pool's workers now instead of waiting for their parts (a killed part
-    leaves only its temp folder, which the next run discards)."""
-    for child in mp.active_children():
-        child.terminate()
-    pool.shutdown(wait=False, cancel_futures=True)
-
-
-def _build_parts(ctx: Context, parts: list[str], workers: int, pooled: bool) -> dict[str, str]:
-    results: dict[str, str] = {}
-    bar = tqdm(total=len(parts), desc=ctx.stage.name, unit="part", disable=None, file=sys.stderr)
-    try:
-        if workers <= 1 or len(parts) <= 1 or not pooled:
-            for part in parts:
-                results[part] = build_part(ctx, part)
-                bar.update(1)
-        else:
-            mp_ctx = mp.get_context("forkserver")
-            # An interrupt ends the workers before the pool's queues are closed; multiprocessing's
-            # resource tracker (started with this interpreter's -W options) then unlinks their
-            # semaphores itself and would say so on stderr, below the one "interrupted" line.
-            if _TRACKER_QUIET not in sys.warnoptions:
-                sys.warnoptions.append(_TRACKER_QUIET)
-            with ProcessPoolExecutor(max_workers=min(workers, len(parts)), mp_context=mp_ctx) as pool:
-                futures = [pool.submit(_pool_job, ctx.stage.name, _ctx_fields(ctx), p) for p in parts]
-                try:
-                    for fut in as_completed(futures):
-                        try:
-                            part, status = fut.result()
-                        except UserError:
-                            for f in futures:
-                                f.cancel()
-                            raise
-                        except Exception as exc:  # a bug in a stage: surface it with its stage and part
-                            for f in futures:
-                                f.cancel()
-                            raise StageFailed(f"stage {ctx.stage.name} failed: {type(exc).__name__}: {exc}") from exc
-                        results[part] = status
-                        bar.update(1)
-                except (KeyboardInterrupt, Interrupted):
-                    _stop_pool_workers(pool)
-                    raise
-    finally:
-        bar.close()
-    # parts another process was building: wait for its lock, then build them if it died
-    for part, status in list(results.items()):
-        if status == "busy":
-            results[part] = build_part(ctx, part, wait=True)
-    return results
+    return Context(node.stage, node.params, manifest, inputs, node.entry, seed, manifest.deterministic, registry)
 
 
 def run_node(node: Node, inputs: dict[str, Entry], manifest: Manifest, *, shard_index: int = 0,
              num_shards: int = 1, workers: int = 1, pooled: bool = True, dry_run: bool = False,
-             echo: Echo = print) -> StageReport:
+             echo: Echo = print, registry: Registry | None = None) -> StageReport:
     """Bring one stage's entry as close to complete as this process's share allows."""
     report = StageReport(node.name, node.key)
     entry = node.entry
@@ -183,7 +58,7 @@ def run_node(node: Node, inputs: dict[str, Entry], manifest: Manifest, *, shard_
         if not up.is_complete():
             raise UserError(f"stage {node.name}: input {role!r} (stage {up.stage}, key {up.key}) is not "
                             f"complete; run `jdof-pipe run {up.stage}` first")
-    ctx = make_context(node, inputs, manifest)
+    ctx = make_context(node, inputs, manifest, registry)
     meta = entry.meta()
     parts = meta["parts"] if meta else node.stage.parts(ctx)
     done = entry.done_parts()
@@ -204,7 +79,7 @@ def run_node(node: Node, inputs: dict[str, Entry], manifest: Manifest, *, shard_
 
     configure(ctx.deterministic, ctx.seed)
     entry.sweep_staging()
-    results = _build_parts(ctx, todo, workers, pooled)
+    results = build_parts(ctx, todo, workers, pooled)
     report.built = [p for p, s in results.items() if s == "built"]
     if entry.done_parts() >= set(parts):
         if node.stage.finalize is not None:
@@ -277,7 +152,7 @@ def run(manifest: Manifest, registry: Registry, targets: list[str] | None = None
         try:
             rep = run_node(node, inputs, manifest, shard_index=shard_index if name in wanted else 0,
                            num_shards=num_shards if name in wanted else 1, workers=n_workers,
-                           dry_run=dry_run, echo=echo)
+                           dry_run=dry_run, echo=echo, registry=registry)
         except OSError as exc:  # meta.json or the completion step: parts name themselves in build_part
             if exc.errno not in DISK_FULL:
                 raise

@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 if TYPE_CHECKING:  # pragma: no cover
     from jdof_pipe.cache.entry import Entry
     from jdof_pipe.manifest.model import Manifest
+    from jdof_pipe.registry import Registry
 
 
 @dataclass(frozen=True)
@@ -112,7 +113,9 @@ class Context:
 
     ``params`` are the resolved parameters (defaults overridden by the manifest); ``inputs`` maps
     each input role to the upstream stage's complete :class:`Entry`; ``entry`` is this stage's own
-    entry (in ``finalize`` its parts are complete and readable).
+    entry (in ``finalize`` its parts are complete and readable); ``registry`` is the stage registry
+    the run resolved with (a stage that builds other stages' entries, e.g. the trainer's mask
+    refresh, uses it; None: the installed entry points).
     """
 
     stage: "Stage"
@@ -122,7 +125,7 @@ class Context:
     entry: "Entry"
     seed: int = 0
     deterministic: bool = False
-    extra: dict[str, Any] = field(default_factory=dict)
+    registry: "Registry | None" = None
 
 
 InputsFn = Callable[[Mapping[str, Any], "Manifest"], dict[str, str]]

@@ -26,7 +26,6 @@ import csv
 import io
 import json
 import math
-import os
 import sys
 from typing import TYPE_CHECKING, Any, Mapping
 
@@ -81,34 +80,15 @@ def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
                         "max_occluded is a fraction, at most 1")
 
 
-def _join_ddp(device: Any) -> tuple[Any, bool]:
-    """Join torchrun's process group when WORLD_SIZE > 1 and none is up yet: ``(this rank's
-    device, whether this call created the group)``."""
-    import torch
-    import torch.distributed as dist
-
-    if int(os.environ.get("WORLD_SIZE", "1")) <= 1 or dist.is_initialized():
-        return device, False
-    if device.type == "cuda":
-        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", "0")))
-        torch.cuda.set_device(device)
-    dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
-    return device, True
-
-
 def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
-    import torch.distributed as dist
+    from jdof_pipe.train.ddp import init_distributed, shutdown
 
-    from jdof_pipe.flow.device import resolve_device
-
-    p = ctx.params
     where = ctx.manifest.where("stages", "flow-pretrain", "params", "device")
-    device, owns = _join_ddp(resolve_device(p["device"], where=f"{where}: stages.flow-pretrain.params.device"))
+    env = init_distributed(ctx.params["device"], amp=False, where=f"{where}: stages.flow-pretrain.params.device")
     try:
-        _train(ctx, w, device)
+        _train(ctx, w, env.device)
     finally:
-        if owns:
-            dist.destroy_process_group()
+        shutdown(env)
 
 
 def _train(ctx: Context, w: PartWriter, device: Any) -> None:

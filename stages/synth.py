@@ -32,7 +32,8 @@ import numpy as np
 from jdof_pipe.data.synth import cityscapes as cs
 from jdof_pipe.data.synth import flow2015, velodyne
 from jdof_pipe.data.synth.camera import intrinsics
-from jdof_pipe.data.synth.scene import SceneConfig, sample_scene
+from jdof_pipe.data.synth.drive import sample_scene
+from jdof_pipe.data.synth.scene import SceneConfig
 from jdof_pipe.data.synth.writer import WriteOptions, drive_folder, write_calib, write_drive
 from jdof_pipe.errors import UserError
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage

@@ -48,3 +48,19 @@ def _one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(n)
+
+
+@pytest.fixture()
+def tiny_nets() -> dict:
+    """A fresh copy of the smallest network config (``tests.helpers.TINY_NETS``)."""
+    from tests.helpers import nets
+
+    return nets("tiny")
+
+
+@pytest.fixture()
+def stage_nets() -> dict:
+    """A fresh copy of the stage-level tests' network config (``tests.helpers.STAGE_NETS``)."""
+    from tests.helpers import nets
+
+    return nets("stage")

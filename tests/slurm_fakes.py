@@ -114,3 +114,15 @@ def distributed_spec(d: Path, worker: Path, nproc: int, port: int) -> "JobSpec":
     return JobSpec("train", "testkey", d / "entry", d / "m.yaml", d / "cache",
                    Resources(cpus=nproc, mem="1G", time="00:10:00"), TaskPlan("distributed", 1, (), 1, ("model",)),
                    sys.executable, d, rdzv_port=port, entry_point=(str(worker),))
+
+
+# stand-ins for srun and scontrol in the preemption tests (``{d}``: the test's folder)
+SRUN = """#!/bin/bash
+while [ "${1#--}" != "$1" ]; do shift; done   # srun's own options
+echo $$ > '{d}/step.pid'                      # the step's process: bash -c, exec'd into torchrun
+exec "$@"
+"""
+SCONTROL = """#!/bin/bash
+if [ "$1 $2" = "show hostnames" ]; then echo localhost; exit 0; fi
+echo "scontrol $*" >> '{d}/calls.log'
+"""

@@ -11,9 +11,9 @@ from jdof_pipe.train.config import TrainConfig
 from jdof_pipe.train.nets import plain
 from jdof_pipe.train.step import objectives
 from stages.train import STAGE
+from tests.helpers import TINY_NETS
 
-TINY = {"preset": "demo", "depth": {"widths": [3, 4, 4, 4, 4]}, "flow": {"widths": [3, 4, 4, 4, 4]},
-        "pose": {"widths": [2, 3, 4, 4, 4], "head_width": 4}}
+TINY = TINY_NETS
 H, W = 32, 48
 
 

@@ -21,7 +21,7 @@ from jdof_pipe.npzio import load_npz
 from jdof_pipe.registry import Registry
 from jdof_pipe.resolve import derived_node
 from stages.flow import STAGE as FLOW
-from tests.test_segmentation_scene import rot_y
+from tests.scenes import rot_y
 from tests.toy_entries import PART, shard_entry
 
 W, H = 96, 64

@@ -8,10 +8,10 @@ import torch
 
 from jdof_pipe.losses import JointLossConfig, build_region_batch, joint_objectives, masks_from_labels
 from jdof_pipe.models import JointNets, JointOutputs, ModelConfig, joint_forward
+from tests.helpers import TINY_NETS
 
 
-TINY = {"preset": "demo", "depth": {"widths": [3, 4, 4, 4, 4]}, "flow": {"widths": [3, 4, 4, 4, 4]},
-        "pose": {"widths": [2, 3, 4, 4, 4], "head_width": 4}}
+TINY = TINY_NETS
 H, W = 32, 64
 
 

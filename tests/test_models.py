@@ -13,8 +13,6 @@ from jdof_pipe.models import (DepthNet, FlowNet, JointNets, ModelConfig, PoseNet
                               disp_to_depth, joint_forward, load_imagenet_vgg16)
 
 
-TINY = {"preset": "demo", "depth": {"widths": [2, 3, 4, 4, 4]}, "flow": {"widths": [2, 3, 4, 4, 4]},
-        "pose": {"widths": [2, 3, 4, 4, 4], "head_width": 4}}
 
 # torchvision vgg16 (cfg "D"): conv layers sit at these indices of ``features``
 TV_CONV_INDICES = [0, 2, 5, 7, 10, 12, 14, 17, 19, 21, 24, 26, 28]
@@ -47,9 +45,18 @@ def test_unet_handles_sizes_not_divisible_by_16() -> None:
 
 
 def test_flownet_outputs_and_small_initial_flow() -> None:
+    torch.manual_seed(0)
     net = FlowNet([2, 3, 4, 4, 4], num_scales=4)
-    out = net(torch.rand(2, 6, 32, 64))
+    with torch.no_grad():
+        out = net(torch.rand(2, 6, 32, 64))
     assert [tuple(f.shape) for f in out] == [(2, 2, 32, 64), (2, 2, 16, 32), (2, 2, 8, 16), (2, 2, 4, 8)]
+    # the heads start near zero (init / OUTPUT_SCALE): well under a pixel, but not dead
+    assert all(0.0 < float(f.abs().max()) < 1.0 for f in out)
+    with torch.no_grad():
+        for head in net.heads:
+            head.weight.mul_(FlowNet.OUTPUT_SCALE / 0.1)  # a unit-initialised head
+        unit = net(torch.rand(2, 6, 32, 64))
+    assert float(unit[0].abs().max()) > 10 * float(out[0].abs().max())
 
 
 def test_disp_to_depth_monodepth2_values() -> None:
@@ -137,9 +144,9 @@ def test_config_from_dict_overrides_and_errors() -> None:
             ModelConfig.from_dict(bad)
 
 
-def test_joint_forward_one_call_per_net_and_pair_order() -> None:
+def test_joint_forward_one_call_per_net_and_pair_order(tiny_nets: dict) -> None:
     torch.manual_seed(0)
-    nets = JointNets(ModelConfig.from_dict(TINY))
+    nets = JointNets(ModelConfig.from_dict(tiny_nets))
     calls = {"depth": 0, "pose": 0, "flow": 0}
     for name in calls:
         getattr(nets, name).register_forward_hook(lambda *_, n=name: calls.__setitem__(n, calls[n] + 1))

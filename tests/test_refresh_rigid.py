@@ -22,7 +22,8 @@ from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
 from jdof_pipe.train.ddp import DistEnv
 from jdof_pipe.train.refresh import export_path, refresh_masks
-from tests.test_train_stage import REG, TINY, UPSTREAM, quiet
+from tests.helpers import REG, UPSTREAM, quiet
+from tests.helpers import STAGE_NETS as TINY
 
 ENV = DistEnv(rank=0, world_size=1, local_rank=0, device=torch.device("cpu"))
 

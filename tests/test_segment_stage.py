@@ -18,7 +18,7 @@ from jdof_pipe.geometry import flow_from_depth_pose
 from jdof_pipe.npzio import load_npz
 from jdof_pipe.segmentation import segment_motion
 from jdof_pipe.segmentation.warp_labels import warp_labels
-from tests.test_segmentation_scene import rot_y
+from tests.scenes import rot_y
 from tests.toy_entries import PART, flow_entry, run_segment, shard_entry
 
 H, W = 128, 416

@@ -9,26 +9,7 @@ from jdof_pipe.errors import UserError
 from jdof_pipe.segmentation import effective_min_area, segment_motion
 from jdof_pipe.segmentation.edges import core_mask
 from jdof_pipe.segmentation.smooth import smooth_flow
-from tests.test_segmentation_scene import CROSSING, OVERTAKING, POLE, Box, Scene, make_scene
-
-
-def iou(a: np.ndarray, b: np.ndarray) -> float:
-    return float((a & b).sum() / (a | b).sum())
-
-
-def best_iou(labels: np.ndarray, mask: np.ndarray) -> tuple[int, float]:
-    """The label whose region overlaps ``mask`` best, and that IoU."""
-    scores = [iou(labels == r, mask) for r in range(int(labels.max()) + 1)]
-    return int(np.argmax(scores)), max(scores)
-
-
-def assert_valid_labels(labels: np.ndarray, shape: tuple[int, int]) -> None:
-    """uint8, every pixel labelled, labels exactly 0..k, areas non-increasing (0 = largest)."""
-    assert labels.dtype == np.uint8 and labels.shape == shape
-    present = np.unique(labels)
-    np.testing.assert_array_equal(present, np.arange(present.size))
-    area = np.bincount(labels.ravel())
-    assert (np.diff(area) <= 0).all(), area
+from tests.scenes import CROSSING, OVERTAKING, POLE, Box, Scene, assert_valid_labels, best_iou, iou, make_scene
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from jdof_pipe.segmentation import region_stats, segment_motion
-from tests.test_segmentation import assert_valid_labels
+from tests.scenes import assert_valid_labels
 
 DRIVE = "kitti_raw/2011_09_26/2011_09_26_drive_0013_sync/image_02/data"
 CAR_BODY = (slice(220, 300), slice(900, 1100))  # rows, columns surely on the car

@@ -8,8 +8,8 @@ import pytest
 from jdof_pipe.segmentation import segment_motion
 from jdof_pipe.segmentation.egomotion import EgoMotion, fit_egomotion
 from jdof_pipe.segmentation.residual import residual_field
-from tests.test_segmentation import assert_valid_labels, best_iou
-from tests.test_segmentation_scene import CROSSING, OVERTAKING, POLE, Box, Scene, make_scene, rot_y
+from tests.scenes import assert_valid_labels, best_iou
+from tests.scenes import CROSSING, OVERTAKING, POLE, Box, Scene, make_scene, rot_y
 
 
 @pytest.fixture(scope="module")

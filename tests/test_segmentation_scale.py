@@ -7,8 +7,8 @@ import pytest
 
 from jdof_pipe.segmentation import segment_motion
 from jdof_pipe.segmentation.scale import scale_block, scale_kernels, width_scale
-from tests.test_segmentation import assert_valid_labels, best_iou
-from tests.test_segmentation_scene import Box, make_scene
+from tests.scenes import assert_valid_labels, best_iou
+from tests.scenes import Box, make_scene
 
 # crosses outwards at 0.15 m per frame, 15 m ahead: a flow step of ~5 px at 1216, ~1.7 px at 416
 SLOW_CROSSING = Box(-4.0, -1.5, 0.15, 1.65, 15.0, move=(-0.15, 0.0, 0.0))

@@ -302,13 +302,13 @@ def _files(cache: Path) -> dict[tuple[str, str], dict[str, str]]:
 def test_real_cluster_arrays_equal_local_run(tmp_path: Path, cluster: None) -> None:
     m = tmp_path / "tiny.yaml"
     m.write_text(yaml.safe_dump(TINY))
-    cache = tmp_path / "cache"  # the same path for both runs: shard's index stores absolute frame paths
+    # two cache roots: no entry records where its cache lives, so the two runs must agree byte for byte
     t0 = time.perf_counter()
-    _cli("run", "all", "-m", str(m), "--cache-root", str(cache), "--workers", "1")
-    local = _files(cache)
+    _cli("run", "all", "-m", str(m), "--cache-root", str(tmp_path / "local"), "--workers", "1")
+    local = _files(tmp_path / "local")
     assert {s for s, _ in local} == {"synth", "shard", "flow", "segment"}
-    cache.rename(tmp_path / "local")
     t_local = time.perf_counter() - t0
+    cache = tmp_path / "cluster"
 
     t0 = time.perf_counter()
     _cli("run", "synth", "-m", str(m), "--cache-root", str(cache), "--workers", "1")

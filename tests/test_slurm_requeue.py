@@ -14,24 +14,13 @@ from pathlib import Path
 import pytest
 
 from jdof_pipe.scheduler.sbatch import render_script
-from tests.slurm_fakes import WORKER, distributed_spec, free_port, write_exe
+from tests.slurm_fakes import SCONTROL, SRUN, WORKER, distributed_spec, free_port, write_exe
 
-SRUN = """#!/bin/bash
-while [ "${1#--}" != "$1" ]; do shift; done   # srun's own options
-echo $$ > '{d}/step.pid'                      # the step's process: bash -c, exec'd into torchrun
-exec "$@"
-"""
 SCANCEL = """#!/bin/bash
 echo "scancel $*" >> '{d}/calls.log'
 # like slurmstepd: signal every process of the step (launcher and workers)
 kill -USR2 $(cat '{d}/step.pid' '{d}'/out/pid-*) 2>/dev/null || true
 """
-SCONTROL = """#!/bin/bash
-if [ "$1 $2" = "show hostnames" ]; then echo localhost; exit 0; fi
-echo "scontrol $*" >> '{d}/calls.log'
-"""
-
-
 def _wait_for(paths: list[Path], proc: subprocess.Popen, timeout: float = 60) -> None:
     deadline = time.time() + timeout
     while not all(p.exists() for p in paths):

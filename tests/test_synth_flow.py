@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from jdof_pipe.data.synth.drive import sample_scene
 from jdof_pipe.data.synth.flow import gt_flow
 from jdof_pipe.data.synth.render import render
-from jdof_pipe.data.synth.scene import sample_scene
 from stages.synth import STAGE, scene_config
 
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from jdof_pipe.data.synth import raycast as rc
+from jdof_pipe.data.synth.drive import sample_scene
 from jdof_pipe.data.synth.flow import gt_flow
 from jdof_pipe.data.synth.render import render
 from jdof_pipe.data.synth.road import Road
-from jdof_pipe.data.synth.scene import sample_scene
 from stages.synth import STAGE, scene_config
 
 

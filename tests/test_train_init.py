@@ -29,7 +29,8 @@ from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
 from jdof_pipe.train.init_weights import load_init_weights
 from jdof_pipe.train.rng import seed_all
-from tests.test_train_stage import REG, TINY, UPSTREAM
+from tests.helpers import REG, UPSTREAM
+from tests.helpers import STAGE_NETS as TINY
 
 # the monodepth2 baseline needs no masks: synth -> shard is the whole upstream
 BASE = {"method": "monodepth2", "epochs": 1, "max_steps_per_epoch": 1, "batch_size": 2, "num_workers": 0,

@@ -29,8 +29,9 @@ from jdof_pipe.scheduler.sbatch import render_script
 from jdof_pipe.train.metrics_log import LOSS_TERMS, read_metrics
 from jdof_pipe.train.preempt import EXIT_CODE, MARKER
 from tests.slurm_fakes import distributed_spec, write_exe
-from tests.test_slurm_requeue import SCONTROL, SRUN
-from tests.test_train_stage import REG, TINY, cli_env
+from tests.slurm_fakes import SCONTROL, SRUN
+from tests.helpers import REG, cli_env
+from tests.helpers import STAGE_NETS as TINY
 
 UPSTREAM = {
     "synth": {"params": {"width": 96, "height": 32, "drives": 2, "frames_per_drive": 14, "flow2015_pairs": 0,

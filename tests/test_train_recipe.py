@@ -14,9 +14,9 @@ from jdof_pipe.models import JointNets, ModelConfig, joint_forward
 from jdof_pipe.train.checkpointing import final_payload
 from jdof_pipe.train.ema import WeightAverage, maybe_average
 from jdof_pipe.train.optim import cosine_factor
+from tests.helpers import TINY_NETS
 
-TINY = {"preset": "demo", "depth": {"widths": [3, 4, 4, 4, 4]}, "flow": {"widths": [3, 4, 4, 4, 4]},
-        "pose": {"widths": [2, 3, 4, 4, 4], "head_width": 4}}
+TINY = TINY_NETS
 H, W = 32, 64
 K1 = torch.tensor([[[0.58 * W, 0, W / 2], [0, 1.92 * H, H / 2], [0, 0, 1]]])
 

@@ -27,29 +27,11 @@ from jdof_pipe.registry import Registry
 from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
 from jdof_pipe.train.metrics_log import LOSS_TERMS, read_metrics
-from stages.flow import STAGE as FLOW
-from stages.segment import STAGE as SEGMENT
-from stages.shard import STAGE as SHARD
-from stages.synth import STAGE as SYNTH
-from stages.train import STAGE as TRAIN
+from tests.helpers import REG, STAGE_NETS, UPSTREAM, cli_env, quiet
 
-ROOT = Path(__file__).resolve().parents[1]
-REG = Registry({s.name: s for s in (SYNTH, SHARD, FLOW, SEGMENT, TRAIN)})
-TINY = {"preset": "demo", "depth": {"widths": [4, 8, 8, 8, 8]}, "flow": {"widths": [4, 8, 8, 8, 8]},
-        "pose": {"widths": [4, 4, 8, 8, 8], "head_width": 8}}
-UPSTREAM = {
-    "synth": {"params": {"width": 96, "height": 32, "drives": 2, "frames_per_drive": 6, "flow2015_pairs": 0,
-                         "cityscapes_sequences": 0, "test_drives": 1}},
-    "shard": {"params": {"width": 96, "height": 32, "samples_per_shard": 3}},  # 4 triplets in 2 shards
-    "flow": {"params": {"batch_size": 4}},
-    "segment": {"params": {"min_area": 0}},
-}
+TINY = STAGE_NETS
 BASE = {"epochs": 2, "batch_size": 2, "refresh_every": 1, "checkpoint_every": 1, "num_workers": 0,
         "device": "cpu", "models": TINY}
-
-
-def quiet(_: str) -> None:
-    pass
 
 
 def manifest(folder: Path, deterministic: bool, **train: object) -> Path:
@@ -89,11 +71,6 @@ def _torch_switches():
 def train_entry(m_path: Path, cache: Path | None = None) -> Entry:
     m = load_manifest(m_path, REG, cache_root=cache)
     return resolve(m, REG, ["train"])["train"].entry
-
-
-def cli_env() -> dict[str, str]:
-    path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
-    return {**os.environ, "PYTHONPATH": path, "JDOF_DETERMINISTIC": "1", "OMP_NUM_THREADS": "1"}
 
 
 def cli(site: Path, m: Path, cache: str, *prefix: str) -> subprocess.Popen:
@@ -206,10 +183,10 @@ def test_cached_flow_target_follows_the_masks_or_stays_initial(site: Path, monke
     seen: list[tuple[list[str], torch.Tensor]] = []
     real = step_mod.joint_objectives
 
-    def spy(out, frames_t, frames_t1, K, regions, config, flow_valid=None, flow_target=None):
+    def spy(out, frames_t, frames_t1, K, regions, config, flow_target=None):
         assert flow_target is not None
         seen.append((list(current_keys), flow_target.clone()))
-        return real(out, frames_t, frames_t1, K, regions, config, flow_valid, flow_target)
+        return real(out, frames_t, frames_t1, K, regions, config, flow_target)
 
     current_keys: list[str] = []
     real_paper = step_mod.paper_objectives

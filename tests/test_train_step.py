@@ -25,9 +25,9 @@ from jdof_pipe.train.rng import capture_rng, restore_rng
 from jdof_pipe.train.state import TrainState
 from jdof_pipe.train.step import objectives, paper_objectives, train_step
 from stages.train import STAGE
+from tests.helpers import TINY_NETS
 
-TINY = {"preset": "demo", "depth": {"widths": [3, 4, 4, 4, 4]}, "flow": {"widths": [3, 4, 4, 4, 4]},
-        "pose": {"widths": [2, 3, 4, 4, 4], "head_width": 4}}
+TINY = TINY_NETS
 H, W = 32, 48
 
 

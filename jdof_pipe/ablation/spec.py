@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from jdof_pipe.manifest.load import _Checker, check_param  # the manifest's own checker and messages
+from jdof_pipe.manifest.checker import Checker, check_param  # the manifest's own checker and messages
 from jdof_pipe.manifest.yamlpos import load_yaml_with_lines
 from jdof_pipe.registry import Registry
 
@@ -86,14 +86,14 @@ class AblationSpec:
         return next(v for v in self.variants if v.id == vid)
 
 
-def _num(ck: _Checker, value: Any, keys: tuple[str, ...], minimum: float = 0.0) -> float:
+def _num(ck: Checker, value: Any, keys: tuple[str, ...], minimum: float = 0.0) -> float:
     ck.typed(value, (float,), keys, f"a number >= {minimum:g}")
     if value < minimum:
         raise ck.fail(keys, f"expected a number >= {minimum:g}, got {value!r}")
     return float(value)
 
 
-def _stage_params(ck: _Checker, registry: Registry, stage: str, raw: Any, keys: tuple[str, ...]) -> dict[str, Any]:
+def _stage_params(ck: Checker, registry: Registry, stage: str, raw: Any, keys: tuple[str, ...]) -> dict[str, Any]:
     spec = registry.get(stage)
     params = ck.mapping(raw, keys)
     ck.known(params, list(spec.params), keys)
@@ -102,7 +102,7 @@ def _stage_params(ck: _Checker, registry: Registry, stage: str, raw: Any, keys: 
     return dict(params)
 
 
-def _estimate(ck: _Checker, raw: Any, keys: tuple[str, ...], base: Estimate | None) -> Estimate:
+def _estimate(ck: Checker, raw: Any, keys: tuple[str, ...], base: Estimate | None) -> Estimate:
     body = ck.mapping(raw, keys)
     ck.known(body, ["step_seconds", "copy_seconds", "overhead_seconds", "shared_seconds"], keys)
     steps = dict(base.step_seconds) if base else {}
@@ -117,7 +117,7 @@ def _estimate(ck: _Checker, raw: Any, keys: tuple[str, ...], base: Estimate | No
                              for k in ("overhead_seconds", "shared_seconds", "copy_seconds")))
 
 
-def _seeds(ck: _Checker, raw: Any, keys: tuple[str, ...]) -> tuple[int, ...]:
+def _seeds(ck: Checker, raw: Any, keys: tuple[str, ...]) -> tuple[int, ...]:
     if not isinstance(raw, list) or not raw:
         raise ck.fail(keys, f"expected a non-empty list of integers >= 0, got {raw!r}")
     for i, s in enumerate(raw):
@@ -129,7 +129,7 @@ def _seeds(ck: _Checker, raw: Any, keys: tuple[str, ...]) -> tuple[int, ...]:
     return tuple(raw)
 
 
-def _variant(ck: _Checker, registry: Registry, raw: Any, keys: tuple[str, ...]) -> Variant:
+def _variant(ck: Checker, registry: Registry, raw: Any, keys: tuple[str, ...]) -> Variant:
     body = ck.mapping(raw, keys)
     ck.known(body, ["id", "label", *VARIANT_STAGES], keys)
     for k in ("id", "label"):
@@ -145,7 +145,7 @@ def _variant(ck: _Checker, registry: Registry, raw: Any, keys: tuple[str, ...]) 
     return Variant(body["id"], body["label"], overrides)
 
 
-def _budget_stages(ck: _Checker, registry: Registry, raw: Any, keys: tuple[str, ...]) -> Overrides:
+def _budget_stages(ck: Checker, registry: Registry, raw: Any, keys: tuple[str, ...]) -> Overrides:
     body = ck.mapping(raw, keys)
     names = registry.names()
     out: Overrides = {}
@@ -158,7 +158,7 @@ def _budget_stages(ck: _Checker, registry: Registry, raw: Any, keys: tuple[str, 
     return out
 
 
-def parse_ablation(raw: Any, ck: _Checker, registry: Registry, default_seed: int = 0) -> AblationSpec:
+def parse_ablation(raw: Any, ck: Checker, registry: Registry, default_seed: int = 0) -> AblationSpec:
     """The ``ablation:`` mapping -> :class:`AblationSpec`; every problem a :class:`UserError`."""
     keys: tuple[str, ...] = ("ablation",)
     body = ck.mapping(raw, keys)
@@ -202,7 +202,7 @@ def load_ablation(path: str | Path, registry: Registry, default_seed: int = 0) -
     """Read ``path``'s ``ablation:`` section (the rest of the file is an ordinary manifest)."""
     path = Path(path).resolve()
     data, lines = load_yaml_with_lines(path)
-    ck = _Checker(path, lines)
+    ck = Checker(path, lines)
     data = ck.mapping(data, ())
     if "ablation" not in data:
         raise ck.fail((), "no 'ablation:' section (jdof-pipe ablation needs the study's variants)")

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 from jdof_pipe.ablation.paper import PAPER_ABLATION, row_label
-from jdof_pipe.metrics import DEPTH_KEYS, HIGHER_IS_BETTER
+from jdof_pipe.metrics import DEPTH_KEYS
 
 COLUMNS: tuple[tuple[str, str], ...] = (
     ("abs_rel", "AbsRel"), ("sq_rel", "SqRel"), ("rmse", "RMS"), ("rmse_log", "RMSlog"),

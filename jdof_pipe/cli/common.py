@@ -69,8 +69,11 @@ cache_root_option = click.option(
 
 
 def open_manifest(path: Path, cache_root: Path | None) -> tuple[Manifest, Registry]:
+    """The manifest, checked in full (its ``ablation:`` section too), and the installed stages."""
+    from jdof_pipe.ablation.spec import parse_ablation
+
     registry = Registry.from_entry_points()
-    return load_manifest(path, registry, cache_root), registry
+    return load_manifest(path, registry, cache_root, sections={"ablation": parse_ablation}), registry
 
 
 def default_cache_root(cache_root: Path | None) -> Path:

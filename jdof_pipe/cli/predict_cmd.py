@@ -31,7 +31,7 @@ def predict(checkpoint: Path, inputs: tuple[str, ...], out: Path, batch_size: in
     from tqdm import tqdm
 
     from jdof_pipe.errors import UserError
-    from jdof_pipe.flow.device import resolve_device
+    from jdof_pipe.device import resolve_device
     from jdof_pipe.predict import DepthPredictor, FlowPredictor, load_nets
     from jdof_pipe.predict.inputs import collect_inputs
     from jdof_pipe.predict.run import predict_sequences

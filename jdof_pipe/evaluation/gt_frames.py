@@ -25,8 +25,6 @@ from jdof_pipe.data.splits import SplitEntry
 from jdof_pipe.data.triplet import Skipped, kitti_key, sanitize_key
 from jdof_pipe.errors import UserError
 
-PROTOCOLS = ("eigen", "benchmark", "annotated", "depth_selection")
-
 
 @dataclass(frozen=True)
 class GTFrame:

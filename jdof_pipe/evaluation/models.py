@@ -8,7 +8,7 @@ from typing import Callable
 import torch
 
 from jdof_pipe.evaluation.trained import TrainedModel
-from jdof_pipe.flow.device import resolve_device
+from jdof_pipe.device import resolve_device
 from jdof_pipe.predict.depth import DepthPredictor
 from jdof_pipe.predict.flow import DisPredictor, FlowPredictor
 from jdof_pipe.predict.load import LoadedNets, load_nets, untrained_nets

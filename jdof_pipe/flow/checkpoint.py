@@ -17,7 +17,7 @@ import torch
 from jdof_pipe.checkpoint import load_flownet
 from jdof_pipe.errors import UserError
 from jdof_pipe.flow.batches import check_frames, frame_batches
-from jdof_pipe.flow.device import resolve_device
+from jdof_pipe.device import resolve_device
 from jdof_pipe.geometry.flow import resize_flow
 
 

@@ -24,7 +24,7 @@ import torch
 from jdof_pipe.errors import UserError
 from jdof_pipe.flow.batches import check_frames, frame_batches
 from jdof_pipe.flow.checkpoint import CheckpointFlow
-from jdof_pipe.flow.device import resolve_device
+from jdof_pipe.device import resolve_device
 from jdof_pipe.geometry import flow_from_depth_pose, pose_vec_to_mat
 from jdof_pipe.models import disp_to_depth
 from jdof_pipe.predict.load import load_depth_pose

@@ -67,11 +67,11 @@ def _static_only(depth: Tensor, regions: RegionBatch) -> Tensor:
 
 def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: Tensor,
                      regions: RegionBatch, config: JointLossConfig = JointLossConfig(),
-                     flow_valid: Tensor | None = None, flow_target: Tensor | None = None) -> Objectives:
+                     flow_target: Tensor | None = None) -> Objectives:
     """The two objectives from one forward pass.
 
     frames ``(B, 3, H, W)``, K ``(B, 3, 3)`` at full resolution, regions over those B samples;
-    flow_valid ``(B, 1, H, W)`` optionally restricts L_flow further. flow_target ``(B, 2, H, W)``:
+    flow_target ``(B, 2, H, W)``:
     the flow DepthNet/PoseNet's L_flow compares the synthesised flow with (default: the FlowNet's
     finest output, detached, as the paper; e.g. a cached DIS flow to break the cold start).
     """
@@ -80,7 +80,6 @@ def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: 
     Kn, ft, ft1 = K[idx], frames_t[idx], frames_t1[idx]
     T_fwd, T_bwd = pose_vec_to_mat(out.pose_fwd), pose_vec_to_mat(out.pose_bwd)
     covered = composite(torch.ones_like(regions.masks_t), regions.masks_t, idx, b) > 0
-    valid = covered if flow_valid is None else covered & flow_valid.bool()
     target = out.flows[0].detach() if flow_target is None else flow_target.detach()
     if tuple(target.shape[-2:]) != (h, w):
         raise ValueError(f"finest flow is {tuple(target.shape[-2:])}, frames are {(h, w)}")
@@ -98,7 +97,7 @@ def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: 
                                            regions.masks_t, regions.masks_t1, config.alpha, config.automask)
         ph_terms.append(sum_over_regions(per_item, idx, b).mean())
         synth = synthesize_flow(depth_t, T_fwd, Kn, regions.masks_t, idx, b)
-        fl_terms.append(flow_epe_loss(synth, target, valid))
+        fl_terms.append(flow_epe_loss(synth, target, covered))
         if config.smoothness_weight > 0:
             img = F.interpolate(regions.images_t, size=d_t.shape[-2:], mode="area")
             sm_terms.append(disparity_smoothness(d_t, img) / (2 ** s))
@@ -111,7 +110,7 @@ def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: 
     l_smooth = torch.stack(sm_terms).mean() if sm_terms else torch.zeros((), device=l_ph.device)
     depth_pose = depth_pose + config.smoothness_weight * l_smooth
     assert synth0 is not None and depth0 is not None
-    flow_obj = multiscale_flow_loss(out.flows, synth0.detach(), valid)
+    flow_obj = multiscale_flow_loss(out.flows, synth0.detach(), covered)
     terms = {"ph": float(l_ph.detach()), "flow_dp": float(l_flow_dp.detach()),
              "flow_net": float(flow_obj.detach()), "smooth": float(l_smooth.detach())}
     return Objectives(depth_pose=depth_pose, flow=flow_obj, depth=depth0.detach(),

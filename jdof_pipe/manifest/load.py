@@ -8,14 +8,13 @@ Relative paths resolve against the manifest's folder; ``${VAR}`` expands from th
 from __future__ import annotations
 
 import os
-import re
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
-from jdof_pipe.errors import UserError
+from jdof_pipe.manifest.checker import Checker, check_param
 from jdof_pipe.manifest.model import DATASET_FORMATS, DatasetSpec, Manifest
 from jdof_pipe.manifest.yamlpos import load_yaml_with_lines
-from jdof_pipe.stage import Param, Resources
+from jdof_pipe.stage import Resources
 
 TOP_LEVEL: dict[str, tuple[tuple[type, ...], str]] = {
     "name": ((str,), "a string"),
@@ -29,78 +28,10 @@ TOP_LEVEL: dict[str, tuple[tuple[type, ...], str]] = {
     "ablation": ((dict,), "a mapping (the study that `jdof-pipe ablation` runs; checked there)"),
 }
 DEFAULT_CACHE_ROOT = ".jdof-cache"
-_VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
+SectionCheck = Callable[[Any, Checker, Any], Any]
 
 
-class _Checker:
-    def __init__(self, path: Path, lines: dict[tuple[str, ...], int]) -> None:
-        self.path, self.lines = path, lines
-
-    def fail(self, keys: tuple[str, ...], problem: str) -> UserError:
-        line = None
-        for n in range(len(keys), -1, -1):
-            line = self.lines.get(keys[:n])
-            if line:
-                break
-        where = f"{self.path}:{line}" if line else str(self.path)
-        return UserError(f"{where}: {'.'.join(keys) or '<top>'}: {problem}")
-
-    def mapping(self, value: Any, keys: tuple[str, ...]) -> dict[str, Any]:
-        if value is None:
-            return {}
-        if not isinstance(value, dict):
-            raise self.fail(keys, f"expected a mapping, got {type(value).__name__}")
-        return value
-
-    def known(self, value: Mapping[str, Any], allowed: list[str], keys: tuple[str, ...]) -> None:
-        for k in value:
-            if k not in allowed:
-                raise self.fail(keys + (str(k),), f"unknown key (expected one of: {', '.join(allowed)})")
-
-    def typed(self, value: Any, types: tuple[type, ...], keys: tuple[str, ...], expected: str) -> None:
-        ok = isinstance(value, types) and not (isinstance(value, bool) and bool not in types)
-        if float in types and isinstance(value, int) and not isinstance(value, bool):
-            ok = True
-        if not ok:
-            raise self.fail(keys, f"expected {expected}, got {type(value).__name__} {value!r}")
-
-    def existing_path(self, value: Any, keys: tuple[str, ...]) -> Path:
-        self.typed(value, (str,), keys, "a path")
-        p = self.expand(value, keys)
-        if not p.exists():
-            raise self.fail(keys, f"path does not exist: {p}")
-        return p
-
-    def expand(self, value: str, keys: tuple[str, ...]) -> Path:
-        def sub(m: re.Match[str]) -> str:
-            var = m.group(1)
-            if var not in os.environ:
-                raise self.fail(keys, f"environment variable ${{{var}}} is not set")
-            return os.environ[var]
-
-        p = Path(_VAR.sub(sub, value)).expanduser()
-        return p if p.is_absolute() else (self.path.parent / p).resolve()
-
-
-def check_param(ck: _Checker, spec: Param, value: Any, keys: tuple[str, ...]) -> None:
-    """Validate one stage parameter value against its declaration."""
-    if spec.choices is not None:
-        if value not in spec.choices:
-            raise ck.fail(keys, f"expected {spec.describe()}, got {value!r}")
-        return
-    types = spec.type if isinstance(spec.type, tuple) else (spec.type,)
-    if value is None and type(None) in types:
-        return
-    ck.typed(value, types, keys, spec.describe())
-    if spec.item is not None and isinstance(value, list):
-        items = spec.item if isinstance(spec.item, tuple) else (spec.item,)
-        for i, v in enumerate(value):
-            ck.typed(v, items, keys + (str(i),), spec.describe())
-    if spec.minimum is not None and isinstance(value, (int, float)) and value < spec.minimum:
-        raise ck.fail(keys, f"expected {spec.describe()}, got {value!r}")
-
-
-def _stages(ck: _Checker, raw: dict[str, Any], registry: Any) -> tuple[dict, dict]:
+def _stages(ck: Checker, raw: dict[str, Any], registry: Any) -> tuple[dict, dict]:
     params_out: dict[str, dict[str, Any]] = {}
     res_out: dict[str, dict[str, Any]] = {}
     names = registry.names()
@@ -125,12 +56,15 @@ def _stages(ck: _Checker, raw: dict[str, Any], registry: Any) -> tuple[dict, dic
     return params_out, res_out
 
 
-def load_manifest(path: str | Path, registry: Any, cache_root: str | Path | None = None) -> Manifest:
+def load_manifest(path: str | Path, registry: Any, cache_root: str | Path | None = None,
+                  sections: Mapping[str, SectionCheck] | None = None) -> Manifest:
     """Load, validate and resolve ``path``. ``cache_root`` (CLI flag) beats ``$JDOF_CACHE``, which
-    beats the manifest's ``cache_root``, which beats ``./.jdof-cache``."""
+    beats the manifest's ``cache_root``, which beats ``./.jdof-cache``. ``sections``: checkers of
+    top-level sections owned by a feature above this layer (``{"ablation": parse_ablation}``), called
+    as ``check(value, checker, registry)`` when the manifest has that section."""
     path = Path(path).resolve()
     data, lines = load_yaml_with_lines(path)
-    ck = _Checker(path, lines)
+    ck = Checker(path, lines)
     data = ck.mapping(data, ())
     ck.known(data, list(TOP_LEVEL), ())
     for k, v in data.items():
@@ -161,10 +95,9 @@ def load_manifest(path: str | Path, registry: Any, cache_root: str | Path | None
         for n, p in ck.mapping(data.get("splits"), ("splits",)).items()
     }
     stage_params, stage_res = _stages(ck, ck.mapping(data.get("stages"), ("stages",)), registry)
-    if "ablation" in data:  # the study's section: checked here too, so that `validate` catches its errors
-        from jdof_pipe.ablation.spec import parse_ablation
-
-        parse_ablation(data["ablation"], ck, registry)
+    for section, check in (sections or {}).items():  # e.g. the ablation study's, from the CLI
+        if section in data:
+            check(data[section], ck, registry)
 
     if cache_root is None:
         cache_root = os.environ.get("JDOF_CACHE") or None

@@ -2,23 +2,23 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
-from jdof_pipe.errors import UserError
 from jdof_pipe.losses import JointLossConfig
 from jdof_pipe.models import ModelConfig
 
-METHODS = ("paper", "monodepth2")
-DEVICES = ("auto", "cpu", "cuda")
-FLOW_TARGETS = ("flownet", "cached", "initial")
+_CONVERT = {"int": int, "float": float, "bool": bool, "str": str}
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """One training run. ``refresh_every`` is in epochs (0 = never); ``checkpoint_every`` in
-    optimiser steps (0 = only at epoch ends); ``max_steps_per_epoch`` None = the whole epoch;
-    ``probe_samples``: the loss probe's size (:mod:`jdof_pipe.train.probe`; 0 = off)."""
+    """One training run, field for field the ``train`` stage's params of the same names: their
+    defaults, choices and meanings live only there (``stages/train.py`` PARAMS, checked by the
+    manifest loader). ``refresh_every`` is in epochs (0 = never); ``checkpoint_every`` in optimiser
+    steps (0 = only at epoch ends); ``max_steps_per_epoch`` None = the whole epoch; ``probe_samples``:
+    the loss probe's size (:mod:`jdof_pipe.train.probe`; 0 = off); ``flow_target``:
+    :mod:`jdof_pipe.train.flow_target`."""
 
     method: str
     bilateral: bool
@@ -38,59 +38,38 @@ class TrainConfig:
     device: str
     amp: bool
     seed_offset: int
-    flow_weight_warmup_epochs: int = 0
-    smoothness_weight: float = 0.0
-    flow_target: str = "flownet"
-    max_regions: int | None = None
-    probe_samples: int = 0
-    depth_hold_steps: int = 0
-    lr_schedule: str = "step"
-    ema_decay: float = 0.0
-    automask: bool = False
-    dynamic_depth: bool = True
-    refresh_mode: str | None = None
-    depth_input: str = "masked"
-    mask_dynamic: bool = False
+    flow_weight_warmup_epochs: int
+    smoothness_weight: float
+    flow_target: str
+    max_regions: int | None
+    probe_samples: int
+    depth_hold_steps: int
+    lr_schedule: str
+    ema_decay: float
+    automask: bool
+    dynamic_depth: bool
+    refresh_mode: str | None
+    depth_input: str
+    mask_dynamic: bool
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any], where: str = "stages.train.params") -> TrainConfig:
-        """From the stage's resolved params (every key present); bad values are UserErrors."""
-        if params["method"] not in METHODS:
-            raise UserError(f"{where}.method: expected one of {METHODS}, got {params['method']!r}")
-        if params["device"] not in DEVICES:
-            raise UserError(f"{where}.device: expected one of {DEVICES}, got {params['device']!r}")
-        flow_target = params.get("flow_target", "flownet")
-        if flow_target not in FLOW_TARGETS:
-            raise UserError(f"{where}.flow_target: expected one of {FLOW_TARGETS}, got {flow_target!r}")
-        models = ModelConfig.from_dict(params["models"], where=f"{where}.models")
-        return cls(
-            method=params["method"], bilateral=bool(params["bilateral"]), models=models,
-            epochs=int(params["epochs"]), batch_size=int(params["batch_size"]),
-            lr_depth=float(params["lr_depth"]), lr_pose=float(params["lr_pose"]),
-            lr_flow=float(params["lr_flow"]), lr_step_epochs=int(params["lr_step_epochs"]),
-            lr_gamma=float(params["lr_gamma"]), flow_weight=float(params["flow_weight"]),
-            refresh_every=int(params["refresh_every"]), checkpoint_every=int(params["checkpoint_every"]),
-            max_steps_per_epoch=(None if params["max_steps_per_epoch"] is None
-                                 else int(params["max_steps_per_epoch"])),
-            num_workers=int(params["num_workers"]), device=params["device"], amp=bool(params["amp"]),
-            seed_offset=int(params["seed_offset"]),
-            flow_weight_warmup_epochs=int(params.get("flow_weight_warmup_epochs", 0)),
-            smoothness_weight=float(params.get("smoothness_weight", 0.0)),
-            flow_target=flow_target,
-            max_regions=None if params.get("max_regions") is None else int(params["max_regions"]),
-            probe_samples=int(params.get("probe_samples", 0)),
-            depth_hold_steps=int(params.get("depth_hold_steps", 0)),
-            lr_schedule=str(params["lr_schedule"]), ema_decay=float(params["ema_decay"]),
-            automask=bool(params["automask"]), dynamic_depth=bool(params["dynamic_depth"]),
-            refresh_mode=params["refresh_mode"], depth_input=str(params["depth_input"]),
-            mask_dynamic=bool(params["mask_dynamic"]),
-        )
+        """From the stage's resolved params (every field's key present; others are ignored), each
+        converted to its field's type (YAML gives ``1`` for ``1.0``)."""
+        values: dict[str, Any] = {}
+        for f in fields(cls):
+            if f.name not in params:
+                raise KeyError(f"train param {f.name!r} missing: pass the stage's resolved params")
+            raw = params[f.name]
+            if f.name == "models":
+                values[f.name] = ModelConfig.from_dict(raw, where=f"{where}.models")
+            else:
+                values[f.name] = None if raw is None else _CONVERT[str(f.type).replace(" | None", "")](raw)
+        return cls(**values)
 
     @property
     def uses_cached_flow(self) -> bool:
-        """L_flow's target for DepthNet/PoseNet is a cached flow entry instead of the FlowNet's own
-        output (the paper): the one behind the current masks (``cached``) or the flow stage's
-        entry behind the first masks for the whole run (``initial``)."""
+        """L_flow's target is a cached flow entry (:class:`jdof_pipe.train.flow_target.FlowTarget`)."""
         return self.method == "paper" and self.flow_target in ("cached", "initial")
 
     @property

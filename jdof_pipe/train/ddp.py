@@ -1,4 +1,6 @@
-"""Distributed data parallel from torchrun's environment: gloo on CPU, nccl on GPU.
+"""Distributed data parallel from torchrun's environment: gloo on CPU, nccl on GPU. The one DDP
+module of the project: train and flow-pretrain join the process group here (the device rule is
+:mod:`jdof_pipe.device`).
 
 Outside torchrun (``WORLD_SIZE`` unset or 1) everything here is a no-op. On a GPU the forward
 runs under bf16 autocast; the networks and frames use channels_last on both devices (float32 on the CPU).
@@ -18,7 +20,7 @@ import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel
 
-from jdof_pipe.errors import UserError
+from jdof_pipe.device import resolve_device
 from jdof_pipe.models import JointNets
 from jdof_pipe.train.nets import TrainNets, plain
 
@@ -51,22 +53,12 @@ class DistEnv:
         return self.device.type in ("cuda", "cpu")
 
 
-def resolve_device(name: str, local_rank: int = 0) -> torch.device:
-    """``auto`` = cuda when available, else cpu; ``cuda`` without a GPU is a UserError."""
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    if name == "cuda":
-        if not torch.cuda.is_available():
-            raise UserError("stages.train.params.device: cuda requested but no GPU is available")
-        return torch.device("cuda", local_rank % max(1, torch.cuda.device_count()))
-    return torch.device("cpu")
-
-
-def init_distributed(device_name: str, amp: bool = True) -> DistEnv:
-    """Read RANK / WORLD_SIZE / LOCAL_RANK (torchrun) and join the process group if needed."""
+def init_distributed(device_name: str, amp: bool = True, where: str = "stages.train.params.device") -> DistEnv:
+    """Read RANK / WORLD_SIZE / LOCAL_RANK (torchrun) and join the process group if needed
+    (``where`` names the device setting in errors)."""
     rank, world = int(os.environ.get("RANK", "0")), int(os.environ.get("WORLD_SIZE", "1"))
     local = int(os.environ.get("LOCAL_RANK", str(rank)))
-    device = resolve_device(device_name, local)
+    device = resolve_device(device_name, where, local)
     if device.type == "cuda":
         torch.cuda.set_device(device)
     owns = False

@@ -30,7 +30,8 @@ from jdof_pipe.train.optim import build_optimizers, step_schedulers
 from jdof_pipe.train.outputs import write_outputs
 from jdof_pipe.train.probe import probe_batches, probe_terms
 from jdof_pipe.train.reader import make_loader, make_stream, steps_in_epoch
-from jdof_pipe.train.refresh import flow_of, open_segment, refresh_masks
+from jdof_pipe.train.flow_target import FlowTarget
+from jdof_pipe.train.refresh import open_segment, refresh_masks
 from jdof_pipe.train.rng import capture_rng, restore_rng, seed_all
 from jdof_pipe.train.state import TrainState
 
@@ -61,103 +62,134 @@ def _init_weights(ctx: Context, nets: JointNets) -> None:
         load_init_flownet(nets, ctx.inputs["flownet"].file("flownet.pt"))
 
 
-def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
-           flag: preempt.PreemptFlag) -> dict[str, Any] | None:
-    seed = ctx.seed + cfg.seed_offset
-    if seed < 0:
-        raise UserError(f"manifest seed + stages.train.params.seed_offset must be >= 0, got {seed}")
-    work = work_dir(ctx)
-    work.mkdir(parents=True, exist_ok=True)
-    preempt.clear_marker(work, env.is_main)
-    if env.device.type == "cpu":
-        keep_freed_memory()  # no page-fault storm from re-mmapping the big per-step tensors
-    seed_all(seed)  # the same initial weights on every rank
-    nets = place(JointNets(cfg.models), env)
-    optims, scheds = build_optimizers(nets, cfg)
-    masks_in = ctx.inputs.get("masks") if cfg.uses_masks else None
-    state = TrainState(mask_key=masks_in.key if masks_in is not None else None)
-    payload = load_work(work)
-    if payload is None:
-        _init_weights(ctx, nets)
-    ema = maybe_average(nets, cfg.ema_decay)  # starts from the initial weights
-    if payload is not None:
-        state = restore(payload, nets, optims, scheds, work / WORK_NAME, ema)
-        if len(payload["rng"]) != env.world_size:
-            raise UserError(f"{work / WORK_NAME}: saved by {len(payload['rng'])} ranks, this run has "
-                            f"{env.world_size}; resume with the same number of processes")
-        restore_rng(payload["rng"][env.rank])
-    else:
-        seed_all(seed + 1000003 * env.rank)  # per-rank random streams from here on
-    tnets = wrap(nets, env)
-    log = MetricsLog(work / "metrics.csv", keep=state.metrics_rows, tensorboard=work / "tb") if env.is_main else None
-    segment = None
-    if masks_in is not None:
-        segment = masks_in if state.mask_key == masks_in.key else open_segment(ctx.manifest, state.mask_key or "")
-    behind = masks_in if cfg.flow_target == "initial" else segment     # a resumed run's target too
-    cached_flow = flow_of(behind) if cfg.uses_cached_flow and behind is not None else None
-    shards = ctx.inputs["shards"]
-    current: dict[str, Any] = {}
-    first_flow = flow_of(masks_in) if cfg.uses_cached_flow and masks_in is not None else None
-    probe = probe_batches(shards, seed, cfg, env, masks_in, first_flow) if env.is_main else []
-    if payload is None and probe:
-        state.probe_initial = probe_terms(nets, probe, cfg, env)  # before the first step
+class _Run:
+    """One training run's pieces, set up in this order: :meth:`setup` (nets, optimisers, a fresh
+    start or a resume), :meth:`epochs` (refresh, stream, step, checkpoint), :meth:`finish` (the
+    final probe and the outputs, rank 0)."""
 
-    def checkpoint() -> None:
-        state.reader = current["stream"].state_dict(consumed=state.consumed) if state.consumed else None
-        rng = gather_objects(env, capture_rng())
-        if log is not None:
-            log.sync()
-            state.metrics_rows = log.rows
-            save_work(work, train_payload(nets, optims, scheds, state, rng, cfg, ema))
-        barrier(env)
+    def __init__(self, ctx: Context, cfg: TrainConfig, env: DistEnv, flag: preempt.PreemptFlag) -> None:
+        self.ctx, self.cfg, self.env, self.flag = ctx, cfg, env, flag
+        self.seed = ctx.seed + cfg.seed_offset
+        if self.seed < 0:
+            raise UserError(f"manifest seed + stages.train.params.seed_offset must be >= 0, got {self.seed}")
+        self.work = work_dir(ctx)
+        self.shards = ctx.inputs["shards"]
+        self.masks_in = ctx.inputs.get("masks") if cfg.uses_masks else None
+        self.target = FlowTarget.of(cfg, self.masks_in)
+        self.stream: Any = None
 
-    def stop_if_preempted(save: bool = True) -> None:
+    def setup(self) -> None:
+        cfg, env = self.cfg, self.env
+        self.work.mkdir(parents=True, exist_ok=True)
+        preempt.clear_marker(self.work, env.is_main)
+        if env.device.type == "cpu":
+            keep_freed_memory()  # no page-fault storm from re-mmapping the big per-step tensors
+        seed_all(self.seed)  # the same initial weights on every rank
+        self.nets = place(JointNets(cfg.models), env)
+        self.optims, self.scheds = build_optimizers(self.nets, cfg)
+        payload = load_work(self.work)
+        if payload is None:
+            _init_weights(self.ctx, self.nets)
+        self.ema = maybe_average(self.nets, cfg.ema_decay)  # starts from the initial weights
+        if payload is None:
+            self.state = TrainState(mask_key=self.masks_in.key if self.masks_in is not None else None)
+            seed_all(self.seed + 1000003 * env.rank)  # per-rank random streams from here on
+        else:
+            self._resume(payload)
+        self.tnets = wrap(self.nets, env)
+        self.log = (MetricsLog(self.work / "metrics.csv", keep=self.state.metrics_rows, tensorboard=self.work / "tb")
+                    if env.is_main else None)
+        self.segment = None
+        if self.masks_in is not None:
+            self.segment = (self.masks_in if self.state.mask_key == self.masks_in.key
+                            else open_segment(self.ctx.manifest, self.state.mask_key or ""))
+        self.cached_flow = self.target.at(self.segment)
+        self.probe = (probe_batches(self.shards, self.seed, cfg, env, self.masks_in, self.target.first())
+                      if env.is_main else [])
+        if payload is None and self.probe:
+            self.state.probe_initial = probe_terms(self.nets, self.probe, cfg, env)  # before the first step
+        self.handed_on = self.ema.nets if self.ema is not None else self.nets  # refreshes, probe, outputs
+
+    def _resume(self, payload: dict[str, Any]) -> None:
+        self.state = restore(payload, self.nets, self.optims, self.scheds, self.work / WORK_NAME, self.ema)
+        if len(payload["rng"]) != self.env.world_size:
+            raise UserError(f"{self.work / WORK_NAME}: saved by {len(payload['rng'])} ranks, this run has "
+                            f"{self.env.world_size}; resume with the same number of processes")
+        restore_rng(payload["rng"][self.env.rank])
+
+    def checkpoint(self) -> None:
+        state = self.state
+        state.reader = self.stream.state_dict(consumed=state.consumed) if state.consumed else None
+        rng = gather_objects(self.env, capture_rng())
+        if self.log is not None:
+            self.log.sync()
+            state.metrics_rows = self.log.rows
+            save_work(self.work, train_payload(self.nets, self.optims, self.scheds, state, rng, self.cfg, self.ema))
+        barrier(self.env)
+
+    def stop_if_preempted(self, save: bool = True) -> None:
         """Every rank, at a step boundary: if any rank got the signal, checkpoint (unless the state
         on disk is already this one) and exit."""
-        if not flag.agreed(env):
+        if not self.flag.agreed(self.env):
             return
         if save:
-            checkpoint()
-        text = preempt.message(flag, state.epoch, state.step, work / WORK_NAME)
-        preempt.announce(text, work, env.is_main)
-        barrier(env)
+            self.checkpoint()
+        text = preempt.message(self.flag, self.state.epoch, self.state.step, self.work / WORK_NAME)
+        preempt.announce(text, self.work, self.env.is_main)
+        barrier(self.env)
         raise preempt.Preempted(text)
 
-    trainer = Trainer(cfg, env, tnets, optims, state, log, checkpoint, stop_if_preempted, ema)
-    handed_on = ema.nets if ema is not None else nets  # what refreshes, the probe and the outputs use
-    try:
-        for epoch in range(state.epoch, cfg.epochs):
-            stop_if_preempted(save=state.consumed == 0)  # mid-epoch: just resumed from that checkpoint
-            if cfg.refreshes_at(epoch) and state.refreshed_for < epoch:
-                flow, segment = refresh_masks(ctx.manifest, shards, handed_on.flow, cfg.models, epoch, work, env,
-                                              ctx.extra.get("registry"), mode=cfg.refresh_mode, nets=handed_on)
-                state.mask_key, state.refreshed_for = segment.key, epoch
-                if cfg.flow_target == "cached":
-                    cached_flow = flow
-                for pair in (["flow", flow.key], ["segment", segment.key]):
-                    if pair not in state.produces:
-                        state.produces.append(pair)
-                stop_if_preempted()
-            state.mask_history[str(epoch)] = state.mask_key or "-"
-            stream = make_stream(shards, seed, epoch, cfg.batch_size, env, segment, state.reader, cached_flow)
-            current["stream"] = stream
-            loader = make_loader(stream, cfg.batch_size, cfg.num_workers, env)
-            run_epoch(trainer, loader, steps_in_epoch(stream, cfg.batch_size, cfg.max_steps_per_epoch),
-                      len(stream))
-            step_schedulers(scheds)
-            state.start_epoch(epoch + 1)
-            checkpoint()
-    finally:
-        if log is not None:
-            log.close()
-    if not env.is_main:
-        return None
-    rng = [capture_rng()]
-    probed = {"samples": sum(len(b["key"]) for b in probe),
-              "mask_entry": masks_in.key if masks_in is not None else None,
-              "initial": state.probe_initial, "final": probe_terms(handed_on, probe, cfg, env)} if probe else None
-    payload = final_payload(train_payload(nets, optims, scheds, state, rng, cfg, ema))
-    return write_outputs(writer, payload, handed_on, state, cfg, work, probed)
+    def _refresh(self, epoch: int) -> None:
+        flow, self.segment = refresh_masks(self.ctx.manifest, self.shards, self.handed_on.flow, self.cfg.models,
+                                           epoch, self.work, self.env, self.ctx.registry,
+                                           mode=self.cfg.refresh_mode, nets=self.handed_on)
+        self.state.mask_key, self.state.refreshed_for = self.segment.key, epoch
+        self.cached_flow = self.target.after_refresh(self.cached_flow, flow)
+        for pair in (["flow", flow.key], ["segment", self.segment.key]):
+            if pair not in self.state.produces:
+                self.state.produces.append(pair)
+        self.stop_if_preempted()
+
+    def epochs(self) -> None:
+        cfg, state = self.cfg, self.state
+        trainer = Trainer(cfg, self.env, self.tnets, self.optims, state, self.log, self.checkpoint,
+                          self.stop_if_preempted, self.ema)
+        try:
+            for epoch in range(state.epoch, cfg.epochs):
+                self.stop_if_preempted(save=state.consumed == 0)  # mid-epoch: just resumed from that checkpoint
+                if cfg.refreshes_at(epoch) and state.refreshed_for < epoch:
+                    self._refresh(epoch)
+                state.mask_history[str(epoch)] = state.mask_key or "-"
+                self.stream = make_stream(self.shards, self.seed, epoch, cfg.batch_size, self.env, self.segment,
+                                          state.reader, self.cached_flow)
+                loader = make_loader(self.stream, cfg.batch_size, cfg.num_workers, self.env)
+                run_epoch(trainer, loader, steps_in_epoch(self.stream, cfg.batch_size, cfg.max_steps_per_epoch),
+                          len(self.stream))
+                step_schedulers(self.scheds)
+                state.start_epoch(epoch + 1)
+                self.checkpoint()
+        finally:
+            if self.log is not None:
+                self.log.close()
+
+    def finish(self, writer: PartWriter) -> dict[str, Any] | None:
+        if not self.env.is_main:
+            return None
+        rng = [capture_rng()]
+        probed = {"samples": sum(len(b["key"]) for b in self.probe),
+                  "mask_entry": self.masks_in.key if self.masks_in is not None else None,
+                  "initial": self.state.probe_initial,
+                  "final": probe_terms(self.handed_on, self.probe, self.cfg, self.env)} if self.probe else None
+        payload = final_payload(train_payload(self.nets, self.optims, self.scheds, self.state, rng, self.cfg, self.ema))
+        return write_outputs(writer, payload, self.handed_on, self.state, self.cfg, self.work, probed)
+
+
+def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
+           flag: preempt.PreemptFlag) -> dict[str, Any] | None:
+    run = _Run(ctx, cfg, env, flag)
+    run.setup()
+    run.epochs()
+    return run.finish(writer)
 
 
 def cleanup_work(ctx: Context) -> None:

@@ -71,8 +71,3 @@ def steps_in_epoch(stream: TripletStream, batch_size: int, max_steps: int | None
     n = -(-len(stream) // batch_size)
     return n if max_steps is None else min(n, max_steps)
 
-
-def consumed_after(steps: int, batch_size: int, stream: TripletStream) -> int:
-    """Samples of the epoch consumed after ``steps`` steps (the last batch may be short)."""
-    return min(len(stream), steps * batch_size)
-

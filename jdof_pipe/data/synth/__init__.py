@@ -1,6 +1,6 @@
 """The synthetic driving world (DESIGN §7): analytic scenes rendered with exact ground truth.
 
-A scene (``scene.sample_scene``) is a street with curvature (``road``), facades of procedural
+A scene (``drive.sample_scene``) is a street with curvature (``road``), facades of procedural
 buildings with intersections (``buildings``), poles and trees, parked and moving cars
 (``traffic``) and an ego trajectory with turns, speed changes, pitch and roll (``camera``).
 ``raycast`` intersects pixel rays with it exactly; ``texture`` colours each hit from its surface
@@ -11,8 +11,9 @@ Writers: ``writer`` (a KITTI raw drive), ``flow2015`` (a Flow 2015-layout set), 
 (a Cityscapes-layout set). The ``synth`` stage (``stages/synth.py``) composes them.
 """
 
+from jdof_pipe.data.synth.drive import sample_scene
 from jdof_pipe.data.synth.flow import FlowGT, gt_flow
 from jdof_pipe.data.synth.render import Frame, render
-from jdof_pipe.data.synth.scene import Scene, SceneConfig, sample_scene
+from jdof_pipe.data.synth.scene import Scene, SceneConfig
 
 __all__ = ["FlowGT", "Frame", "Scene", "SceneConfig", "gt_flow", "render", "sample_scene"]
