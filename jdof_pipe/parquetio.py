@@ -12,12 +12,15 @@ from __future__ import annotations
 
 import hashlib
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from jdof_pipe.errors import UserError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from jdof_pipe.cache.entry import Entry
 
 
 def read_table(path: str | Path, sha256: str | None = None, **kwargs: Any) -> pa.Table:
@@ -35,3 +38,11 @@ def read_table(path: str | Path, sha256: str | None = None, **kwargs: Any) -> pa
         return table
     except Exception as exc:  # pyarrow's error types for a damaged file vary with where the damage is
         raise UserError(f"{path}: corrupt Parquet file ({type(exc).__name__}: {str(exc)[:120]})") from None
+
+
+def concat_parts(entry: "Entry", folder: str) -> pa.Table:
+    """``<folder>/<part>.parquet`` of every part of ``entry``, in part order, as one table: the
+    finalize step's concatenation, each file read by :func:`read_table` against its marker's sha256."""
+    files = entry.files()
+    rels = [f"{folder}/{p}.parquet" for p in entry.parts()]
+    return pa.concat_tables([read_table(entry.file(rel), sha256=files.get(rel)) for rel in rels])

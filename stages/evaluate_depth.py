@@ -138,13 +138,14 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
 def _finalize(ctx: Context, w: PartWriter) -> None:
     import dataclasses
 
-    import pyarrow as pa
     import pyarrow.parquet as pq
+
+    from jdof_pipe.parquetio import concat_parts
 
     from jdof_pipe.evaluation.gt_entry import gt_protocol, index_rows
     from jdof_pipe.evaluation.summary import comparisons, depth_summary
 
-    table = pa.concat_tables([pq.read_table(ctx.entry.file(f"frames/{p}.parquet")) for p in ctx.entry.parts()])
+    table = concat_parts(ctx.entry, "frames")
     pq.write_table(table, w.path("frames.parquet"))
     models = depth_summary(table.to_pylist())
     gt = ctx.inputs["gt"]

@@ -137,12 +137,13 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
 
 
 def _finalize(ctx: Context, w: PartWriter) -> None:
-    import pyarrow as pa
     import pyarrow.parquet as pq
+
+    from jdof_pipe.parquetio import concat_parts
 
     from jdof_pipe.evaluation.summary import flow_summary
 
-    table = pa.concat_tables([pq.read_table(ctx.entry.file(f"frames/{p}.parquet")) for p in ctx.entry.parts()])
+    table = concat_parts(ctx.entry, "frames")
     pq.write_table(table, w.path("frames.parquet"))
     samples, no_gt = _samples(ctx)
     p = ctx.params

@@ -153,10 +153,11 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
 
 
 def _finalize(ctx: Context, w: PartWriter) -> None:
-    import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.concat_tables([pq.read_table(ctx.entry.file(f"index/{p}.parquet")) for p in ctx.entry.parts()])
+    from jdof_pipe.parquetio import concat_parts
+
+    table = concat_parts(ctx.entry, "index")
     pq.write_table(table, w.path("index.parquet"))
     _, skipped = _frames(ctx)
     p = ctx.params

@@ -71,6 +71,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     from jdof_pipe.errors import UserError
     from jdof_pipe.npzio import load_npz, save_npz
     from jdof_pipe.segmentation import region_stats, segment_motion
+    from jdof_pipe.segmentation.layout import labels_file, quality_file, regions_file
     from jdof_pipe.segmentation.quality import add_counts, empty_counts, frame_counts
     from jdof_pipe.segmentation.rigid import load_rigid_flows
     from jdof_pipe.segmentation.sample_gt import world_of
@@ -102,22 +103,23 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
         if gt is not None:
             counts = add_counts(counts, frame_counts(lab, gt.obj, gt.motion))
         without_gt += world is not None and gt is None
-    save_npz(w.path(f"labels/{part}.npz"), labels)
-    save_npz(w.path(f"labels_t1/{part}.npz"), labels_t1)
-    pq.write_table(pa.Table.from_pylist(rows), w.path(f"regions/{part}.parquet"))
+    save_npz(w.path(labels_file(part)), labels)
+    save_npz(w.path(labels_file(part, t1=True)), labels_t1)
+    pq.write_table(pa.Table.from_pylist(rows), w.path(regions_file(part)))
     quality = {"counts": counts, "samples_without_gt": without_gt} if world is not None else {"reason": no_gt}
-    w.path(f"quality/{part}.json").write_text(json.dumps(quality, sort_keys=True) + "\n")
+    w.path(quality_file(part)).write_text(json.dumps(quality, sort_keys=True) + "\n")
 
 
 def _finalize(ctx: Context, w: PartWriter) -> None:
-    import pyarrow as pa
     import pyarrow.parquet as pq
+
+    from jdof_pipe.parquetio import concat_parts
+    from jdof_pipe.segmentation.layout import quality_file
 
     from jdof_pipe.segmentation.quality import parts_summary
 
-    quality = [json.loads(ctx.entry.file(f"quality/{p}.json").read_text()) for p in ctx.entry.parts()]
-    tables = [pq.read_table(ctx.entry.file(f"regions/{p}.parquet")) for p in ctx.entry.parts()]
-    table = pa.concat_tables(tables)
+    quality = [json.loads(ctx.entry.file(quality_file(p)).read_text()) for p in ctx.entry.parts()]
+    table = concat_parts(ctx.entry, "regions")
     pq.write_table(table, w.path("regions.parquet"))
     region = table.column("region").to_pylist()
     keys = table.column("key").to_pylist()

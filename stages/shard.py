@@ -148,11 +148,12 @@ def _schema():
 
 
 def _finalize(ctx: Context, w: PartWriter) -> None:
-    import pyarrow as pa
     import pyarrow.parquet as pq
 
+    from jdof_pipe.parquetio import concat_parts
+
     parts = ctx.entry.parts()
-    table = pa.concat_tables([pq.read_table(ctx.entry.file(f"index/{p}.parquet")) for p in parts])
+    table = concat_parts(ctx.entry, "index")
     pq.write_table(table, w.path("triplets.parquet"))
     shards, bad = [], []
     keys = table.column("key").to_pylist()

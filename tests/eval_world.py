@@ -62,8 +62,10 @@ def _fake_train(ctx: Context, part: str, w: PartWriter) -> None:
     pts = np.array([[10 + 11 * i, 10 + int(100 / (i + 1))] for i in range(20)], np.int32)
     cv2.polylines(img, [pts], False, (200, 60, 20), 2)
     cv2.imwrite(str(w.path("curves.png")), img)
-    summary = {"method": "paper", "epochs": 2, "steps": 20, "first_epoch": {"ph": 0.3, "total": 0.5},
-               "final_epoch": {"ph": 0.06, "total": 0.1}, "produces": []}
+    summary = {"method": "paper", "bilateral": True, "epochs": 2, "steps": 20,
+               "first_epoch": {"ph": 0.3, "total": 0.5}, "final_epoch": {"ph": 0.06, "total": 0.1},
+               "per_epoch": {"0": {"ph": 0.3, "total": 0.5}, "1": {"ph": 0.06, "total": 0.1}},
+               "mask_entries": {}, "produces": [], "probe": None}
     w.path("summary.json").write_text(json.dumps(summary))
 
 

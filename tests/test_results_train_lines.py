@@ -9,6 +9,8 @@ from pathlib import Path
 from jdof_pipe.cli.results_cmd import mask_lines, train_lines
 
 SUMMARY = {
+    "method": "paper", "bilateral": True, "epochs": 2, "steps": 20, "per_epoch": {}, "mask_entries": {},
+    "produces": [],
     "first_epoch": {"ph": 0.8, "flow_dp": 7.0, "flow_net": 3.9, "smooth": 0.0, "total": 5.5},
     "final_epoch": {"ph": 0.4, "flow_dp": 5.0, "flow_net": 4.1, "smooth": 0.0, "total": 5.0},
     "probe": {"samples": 8, "mask_entry": "abc",

@@ -15,7 +15,8 @@ from jdof_pipe.train import step
 from jdof_pipe.train.batch import collate, to_device
 from jdof_pipe.train.ddp import DistEnv
 from jdof_pipe.train.nets import plain
-from jdof_pipe.train.reader import has_labels_t1, make_stream
+from jdof_pipe.segmentation.layout import has_labels_t1
+from jdof_pipe.train.reader import make_stream
 from tests.eval_world import tiny_nets
 from tests.toy_entries import PART, flow_entry, make_entry, run_segment, shard_entry
 

@@ -114,13 +114,14 @@ def results(manifest_path: Path, cache_root: Path | None) -> None:
     manifest's evaluation entries and the report's path."""
     from jdof_pipe.evaluation.summary import DEPTH_REFERENCES
     from jdof_pipe.resolve import resolve
+    from jdof_pipe.train.summary_file import read_train_summary
 
     manifest, registry = open_manifest(manifest_path, cache_root)
     nodes = resolve(manifest, registry)
     shown = False
     train = nodes.get("train")
-    if train is not None and train.entry.is_complete() and train.entry.file("summary.json").is_file():
-        summary = json.loads(train.entry.file("summary.json").read_text())
+    summary = read_train_summary(train.entry) if train is not None and train.entry.is_complete() else None
+    if summary is not None:
         click.echo(f"\nTraining losses (train {train.entry.key}, {summary.get('steps', '?')} steps):")
         for line in train_lines(summary) + mask_lines(manifest.cache_root, summary.get("mask_entries") or {}):
             click.echo("  " + line)

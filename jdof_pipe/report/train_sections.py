@@ -3,28 +3,22 @@ motion masks the run trained on (``segment`` entries over the ``shard`` entry's 
 
 from __future__ import annotations
 
-import json
-from typing import Any
 
 from jdof_pipe.cache.entry import Entry
 from jdof_pipe.data.shard_entry import iter_part_frames, shard_list
-from jdof_pipe.npzio import load_npz
 from jdof_pipe.report.embed import file_img_tag
 from jdof_pipe.report.page import figure_row, note, section
 from jdof_pipe.report.panels import mask_panels
 from jdof_pipe.report.tables import html_table
+from jdof_pipe.segmentation.layout import load_labels
 from jdof_pipe.train.metrics_log import LOSS_TERMS as TERMS
-
-
-def _train_summary(entry: Entry) -> dict[str, Any]:
-    path = entry.file("summary.json")
-    return json.loads(path.read_text()) if path.is_file() else {}
+from jdof_pipe.train.summary_file import read_train_summary
 
 
 def training_section(entry: Entry) -> str:
     """Loss curves (the trainer's ``curves.png``), first / final epoch means of the loss terms and the
     loss probe's initial / final values (``jdof_pipe.train.probe``) when the run recorded them."""
-    s = _train_summary(entry)
+    s = read_train_summary(entry) or {}
     body = [note(f"method {s.get('method', '?')}, {s.get('epochs', '?')} epochs, {s.get('steps', '?')} steps; "
                  f"train entry {entry.key}.")]
     curves = entry.file("curves.png")
@@ -49,7 +43,7 @@ def training_section(entry: Entry) -> str:
 def _latest_refresh(train: Entry | None) -> Entry | None:
     if train is None:
         return None
-    produced = [key for stage, key in _train_summary(train).get("produces", []) if stage == "segment"]
+    produced = [key for stage, key in (read_train_summary(train) or {}).get("produces", []) if stage == "segment"]
     if not produced:
         return None
     entry = Entry(train.root, "segment", produced[-1])
@@ -64,8 +58,8 @@ def masks_section(segment: Entry, shards: Entry, train: Entry | None, max_sample
                  + (f", latest refresh {latest.key}" if latest else ", no refresh recorded") + ".")]
     if parts and max_samples > 0:
         part = parts[0]["part"]
-        first = load_npz(segment.file(f"labels/{part}.npz"))
-        refreshed = load_npz(latest.file(f"labels/{part}.npz")) if latest is not None else {}
+        first = load_labels(segment, part)
+        refreshed = load_labels(latest, part) if latest is not None else {}
         for i, sample in enumerate(iter_part_frames(shards, part)):
             if i >= max_samples:
                 break

@@ -16,20 +16,16 @@ from torch.utils.data import DataLoader
 from jdof_pipe.cache.entry import Entry
 from jdof_pipe.data.shard_entry import shard_list
 from jdof_pipe.data.stream import TripletStream, join_npz, npz_lookup
+from jdof_pipe.segmentation.layout import has_labels_t1, label_files
 from jdof_pipe.train.batch import collate
 from jdof_pipe.train.ddp import DistEnv
 from jdof_pipe.train.preempt import ignore_in_worker
 
 
-def label_lookup(segment: Entry, folder: str = "labels") -> dict[str, tuple[str, str]]:
+def label_lookup(segment: Entry, t1: bool = False) -> dict[str, tuple[str, str]]:
     """``{sample key: (labels npz, array name)}`` over every part of a complete segment entry
-    (``folder``: ``labels`` for frame t, ``labels_t1`` for frame t+1)."""
-    return npz_lookup([segment.file(f"{folder}/{p}.npz") for p in segment.parts()])
-
-
-def has_labels_t1(segment: Entry) -> bool:
-    """Whether every part of ``segment`` committed a ``labels_t1`` npz (segment stage v3 on)."""
-    return all(f"labels_t1/{p}.npz" in segment.part_files(p) for p in segment.parts())
+    (frame t's labels, or frame t+1's with ``t1``)."""
+    return npz_lookup(label_files(segment, t1))
 
 
 def flow_lookup(flow: Entry) -> dict[str, tuple[str, str]]:
@@ -46,7 +42,7 @@ def make_stream(shards: Entry, seed: int, epoch: int, batch_size: int, env: Dist
     rows = shard_list(shards)
     steps = [partial(join_npz, lookup=label_lookup(segment))] if segment is not None else []
     if segment is not None and has_labels_t1(segment):
-        steps.append(partial(join_npz, lookup=label_lookup(segment, "labels_t1"), field="labels_t1"))
+        steps.append(partial(join_npz, lookup=label_lookup(segment, t1=True), field="labels_t1"))
     if flow is not None:
         steps.append(partial(join_npz, lookup=flow_lookup(flow), field="flow", dtype="float16", trailing=(2,)))
     stream = TripletStream([r["path"] for r in rows], [r["count"] for r in rows], seed=seed, epoch=epoch,
