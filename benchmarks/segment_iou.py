@@ -15,7 +15,7 @@ in every mode (paper, residual, hybrid), and prints per row:
 
 * ``qual``: moving cars whose independent motion is visible in the flow (at least the scaled
   min_area px, at least half of them visible in both frames, median |GT flow - static-point flow|
-  >= ``--min-motion`` px; ``jdof_pipe.segmentation.evaluate``), their mean best-region IoU and
+  >= ``--min-motion`` px; ``benchmarks/seg_score.py``), their mean best-region IoU and
   the share with IoU >= 0.6;
 * ``all``: every moving car with at least the scaled min_area px in frame t, and its mean IoU;
 * ``static kept``: the fraction of static pixels (not a moving car) labelled 0, mean over frames,
@@ -53,9 +53,8 @@ from jdof_pipe.manifest import load_manifest
 from jdof_pipe.registry import Registry
 from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
-from jdof_pipe.segmentation.evaluate import MIN_MOTION_PX
 from jdof_pipe.segmentation.synth_frames import SynthFrame
-from jdof_pipe.segmentation.synth_score import Tally, score_world
+from seg_score import MIN_MOTION_PX, Tally, score_world  # benchmarks/ is on sys.path
 
 KINDS = ("oncoming", "lead", "crossing")
 MOTION_BUCKETS = (2.0, 4.0, 10.0)  # lower edges (px); the last bucket is open

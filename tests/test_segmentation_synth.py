@@ -3,7 +3,7 @@ issue 18 revised it: a regression guard on DIS instead of the 0.6 IoU bar).
 
 A tiny world is built through the real ``synth`` stage with the demo manifest's car and ego
 parameters (fewer drives and frames); the demo manifest's segment mode is scored with
-``jdof_pipe.segmentation.evaluate`` on the exact GT flow, on OpenCV DIS flow with the demo's flow
+``benchmarks/seg_score.py`` on the exact GT flow, on OpenCV DIS flow with the demo's flow
 stage settings (``DisFlow.from_params``) and on the bare DIS ``medium`` preset.
 """
 
@@ -15,15 +15,14 @@ import numpy as np
 import pytest
 import yaml
 
+from benchmarks.seg_score import STATIC_TARGET, Tally, score_cars, score_world
 from jdof_pipe.flow.dis import DisFlow
 from jdof_pipe.manifest import load_manifest
 from jdof_pipe.registry import Registry
 from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
-from jdof_pipe.segmentation.evaluate import STATIC_TARGET, score_cars
 from jdof_pipe.segmentation.gt_motion import independent_motion, static_flow
 from jdof_pipe.segmentation.synth_frames import synth_frames
-from jdof_pipe.segmentation.synth_score import Tally, score_world
 
 DEMO = Path(__file__).resolve().parents[1] / "manifests/synthetic-demo.yaml"
 TINY = {"drives": 2, "frames_per_drive": 10, "test_drives": 1, "flow2015_pairs": 0, "cityscapes_sequences": 0}

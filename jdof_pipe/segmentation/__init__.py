@@ -2,8 +2,9 @@
 
 ``segment_motion(flow) -> labels`` and ``region_stats(labels, flow) -> rows`` are the public entry
 points; the modules hold one step each (smooth, edges, regions/fill, residual, hybrid; scale: the
-paper's pixel sizes at other resolutions). Scoring against the synthetic world's exact ground
-truth: evaluate (which cars, IoU, static kept), gt_motion, synth_frames, synth_score.
+paper's pixel sizes at other resolutions). Against the synthetic world's exact ground truth:
+gt_motion and synth_frames (its flow and object maps), sample_gt and quality (the segment stage's
+mask recall / precision); the benchmark's per-car scoring is ``benchmarks/seg_score.py``.
 """
 
 from jdof_pipe.segmentation.segment import effective_min_area, segment_motion
