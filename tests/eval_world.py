@@ -20,11 +20,11 @@ from jdof_pipe.registry import Registry
 from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
 from jdof_pipe.stage import Context, Param, PartWriter, Stage
+from tests.helpers import STAGE_NETS
 
 SYNTH = {"width": 128, "height": 48, "drives": 2, "frames_per_drive": 5, "flow2015_pairs": 3,
          "cityscapes_sequences": 0, "test_drives": 1, "parked_cars": 4, "oncoming_cars": 3, "lead_cars": 1}
-TINY = {"preset": "demo", "depth": {"widths": [4, 8, 16]}, "flow": {"widths": [4, 8, 16]},
-        "pose": {"widths": [4, 4, 8, 8, 8], "head_width": 8}, "num_scales": 2}
+TINY = STAGE_NETS
 METRIC_COLUMNS = ("epoch", "step", "ph", "flow_dp", "flow_net", "smooth", "total")
 
 

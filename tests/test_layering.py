@@ -1,5 +1,6 @@
 """The package's shape: no import cycle among the library's modules (function-level imports count;
-``if TYPE_CHECKING:`` ones do not), and the library never imports a stage module."""
+``if TYPE_CHECKING:`` ones do not), the library never imports a stage module, and its files and
+functions stay small (issue 20's house rules)."""
 
 from __future__ import annotations
 
@@ -102,3 +103,16 @@ def test_library_never_imports_a_stage() -> None:
     offenders = {name: sorted(i for i in _imports(path) if i == "stages" or i.startswith("stages."))
                  for name, path in _modules().items()}
     assert {n: v for n, v in offenders.items() if v} == {}
+
+
+def test_library_files_and_functions_stay_small() -> None:
+    """The house rule: files a reader can hold in their head (<= 300 lines), functions <= 80 lines."""
+    long_files, long_functions = [], []
+    for name, path in _modules().items():
+        text = path.read_text()
+        if text.count("\n") > 300:
+            long_files.append(f"{name}: {text.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno >= 80:
+                long_functions.append(f"{name}.{node.name}: {node.end_lineno - node.lineno + 1} lines")
+    assert long_files == [] and long_functions == []
