@@ -170,7 +170,7 @@ def _finalize(ctx: Context, w: PartWriter) -> None:
 
 
 STAGE = Stage(
-    name="export-gt", version="1", doc="ground-truth depth of an evaluation split (eigen velodyne, annotated, "
+    name="export-gt", version="2", doc="ground-truth depth of an evaluation split (eigen velodyne, annotated, "
     "depth selection) with moving-object masks",
     params=PARAMS, outputs=["gt/*.npz", "masks/*.npz", "index/*.parquet", "index.parquet", "summary.json"],
     parts=_parts, run_part=_run_part, finalize=_finalize, inputs=_inputs, key_extra=_key_extra,
