@@ -6,6 +6,7 @@ atomically (:meth:`Entry.commit_part`); an interrupt stops the pool's workers at
 
 from __future__ import annotations
 
+import collections
 import errno
 import multiprocessing as mp
 import os
@@ -24,6 +25,18 @@ from jdof_pipe.registry import Registry
 from jdof_pipe.stage import Context
 
 DISK_FULL = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)  # no space, file-size limit, quota
+
+
+# parts built by this process, per stage: the first part of a stage a process builds also pays its
+# imports and set-up (``warm: false`` in its marker, which ``plan --estimate`` separates out)
+_built_here: collections.Counter[str] = collections.Counter()
+
+
+def cpu_seconds() -> float:
+    """CPU time of this process and its waited-for children (user + system), for the part markers
+    that ``plan --estimate`` projects from."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 def ddp_rank() -> tuple[int, int]:
@@ -58,14 +71,16 @@ def build_part(ctx: Context, part: str, wait: bool = False) -> str:
             return "done"
         read = check_reads(ctx.stage.name, part, ctx.inputs)  # nothing is built on damaged bytes
         writer = entry.start_part(part)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), cpu_seconds()
         try:
             if part == FINAL:
                 assert ctx.stage.finalize is not None
                 ctx.stage.finalize(ctx, writer)
             else:
                 ctx.stage.run_part(ctx, part, writer)
-            entry.commit_part(writer, time.perf_counter() - t0, read)
+            warm = _built_here[ctx.stage.name] > 0
+            _built_here[ctx.stage.name] += 1
+            entry.commit_part(writer, time.perf_counter() - t0, read, cpu_seconds() - c0, warm=warm)
         except BaseException as exc:
             shutil.rmtree(writer.staging, ignore_errors=True)
             if isinstance(exc, OSError) and exc.errno in DISK_FULL:

@@ -3,7 +3,7 @@
 Layout::
 
     meta.json            stage, key, params, inputs, code version, created, host, parts, status
-    parts/<part>.json    completion marker: {files: {rel: sha256}, bytes, seconds, host, read}
+    parts/<part>.json    completion marker: {files: {rel: sha256}, bytes, seconds, cpu_seconds, warm, host, read}
                          (read: {"stage/key": digest} of the input files the part was built from,
                          jdof_pipe.cache.reads)
     parts/_final.json    marker of the files ``finalize`` wrote
@@ -175,9 +175,12 @@ class Entry:
                         removed += 1
         return removed
 
-    def commit_part(self, writer: PartWriter, seconds: float, read: dict[str, str] | None = None) -> dict[str, Any]:
+    def commit_part(self, writer: PartWriter, seconds: float, read: dict[str, str] | None = None,
+                    cpu_seconds: float | None = None, warm: bool | None = None) -> dict[str, Any]:
         """Move the staged files into place (fsync + rename each), then write the marker (``read``:
-        the digests of the input files the part was built from)."""
+        the digests of the input files the part was built from; ``seconds`` / ``cpu_seconds``: the
+        part's wall and CPU time, and ``warm``: False for the first part of this stage its process
+        built, which also paid the imports and set-up; ``plan --estimate`` projects from them)."""
         files: dict[str, str] = {}
         total = 0
         dirs: set[Path] = set()
@@ -200,6 +203,10 @@ class Entry:
             fsync_dir(d)
         marker = {"part": writer.part, "files": files, "bytes": total, "seconds": round(seconds, 3),
                   "host": socket.gethostname(), "created": now_iso()}
+        if cpu_seconds is not None:
+            marker["cpu_seconds"] = round(cpu_seconds, 3)
+        if warm is not None:
+            marker["warm"] = warm
         if read:
             marker["read"] = dict(sorted(read.items()))
         write_json(self.marker_path(writer.part), marker)

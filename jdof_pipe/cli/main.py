@@ -8,6 +8,8 @@ from pathlib import Path
 
 import click
 
+from jdof_pipe.cli.estimate_text import estimate_row, estimate_text
+
 from jdof_pipe import __version__
 from jdof_pipe.cli.common import Group, cache_root_option, manifest_option, open_manifest
 
@@ -39,22 +41,46 @@ def validate(manifest_path: Path) -> None:
 @manifest_option
 @cache_root_option
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-def plan(manifest_path: Path, cache_root: Path | None, as_json: bool) -> None:
-    """Print each stage of the DAG with its cache key and state (done / partial k of n / missing / stale)."""
+@click.option("--estimate", is_flag=True,
+              help="Also project each stage's CPU-hours and wall time for the manifest's full size, from the "
+                   "part timings earlier runs recorded (this manifest's entries, else the newest entry of the "
+                   "stage in the cache, e.g. a small trial run).")
+@click.option("--nodes", type=int, default=1, show_default=True, help="With --estimate: nodes available.")
+@click.option("--cpus-per-node", type=int, default=None, help="With --estimate: CPUs per node (default: this machine's).")
+def plan(manifest_path: Path, cache_root: Path | None, as_json: bool, estimate: bool, nodes: int,
+         cpus_per_node: int | None) -> None:
+    """Print each stage of the DAG with its cache key and state (done / partial k of n / missing /
+    stale / unreadable); with --estimate, its projected cost too."""
     from jdof_pipe.resolve import resolve
     from jdof_pipe.state import node_state
 
     manifest, registry = open_manifest(manifest_path, cache_root)
-    nodes = resolve(manifest, registry)
+    dag = resolve(manifest, registry)
+    costs = {}
+    if estimate:
+        import os
+
+        from jdof_pipe.errors import UserError
+        from jdof_pipe.scheduler.estimate import estimate_all
+
+        cpus = cpus_per_node or os.cpu_count() or 1
+        if nodes < 1 or cpus < 1:
+            raise UserError(f"--nodes and --cpus-per-node must be at least 1, got {nodes} and {cpus}")
+        costs = {e.stage: e for e in estimate_all(dag, manifest, nodes, cpus)}
     rows = []
-    for name, node in nodes.items():
+    for name, node in dag.items():
         st = node_state(node)
-        rows.append({"stage": name, "key": node.key, "state": st.state, "done_parts": st.done,
-                     "total_parts": st.total, "inputs": {r: nodes[u].key for r, u in node.inputs.items()},
-                     "path": str(node.entry.path)})
+        row = {"stage": name, "key": node.key, "state": st.state, "done_parts": st.done,
+               "total_parts": st.total, "inputs": {r: dag[u].key for r, u in node.inputs.items()},
+               "path": str(node.entry.path)}
+        if name in costs:
+            row["estimate"] = estimate_row(costs[name])
+        rows.append(row)
         if not as_json:
-            ins = ", ".join(f"{r}={nodes[u].name}" for r, u in node.inputs.items()) or "-"
+            ins = ", ".join(f"{r}={dag[u].name}" for r, u in node.inputs.items()) or "-"
             click.echo(f"{name:<16} {node.key}  {str(st):<18} inputs: {ins}")
+            if name in costs:
+                click.echo(f"{'':<16} {estimate_text(costs[name])}")
     if as_json:
         click.echo(json.dumps({"manifest": str(manifest.path), "cache_root": str(manifest.cache_root),
                                "stages": rows}, indent=2))

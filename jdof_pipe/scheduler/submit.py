@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import shutil
@@ -84,17 +85,32 @@ def _sbatch(cmd: list[str], stage: str) -> str:
     return match.group(1)
 
 
-def job_spec(node: Node, plan: TaskPlan, manifest: Manifest, opts: SubmitOptions) -> JobSpec:
+def job_spec(node: Node, plan: TaskPlan, manifest: Manifest, opts: SubmitOptions,
+             estimated_time: str | None = None) -> JobSpec:
+    """``estimated_time``: the task's ``--time`` when the manifest gives none (``plan --estimate``'s
+    per-task wall time with a safety factor), else the stage's declared default."""
     nodes = opts.nodes or getattr(node.resources, "nodes", None) or 1
+    resources = node.resources
+    if estimated_time and not manifest.stage_resources.get(node.name, {}).get("time"):
+        resources = dataclasses.replace(resources, time=estimated_time)
     return JobSpec(node.name, node.key, node.entry.path, manifest.path.resolve(), manifest.cache_root.resolve(),
-                   node.resources, plan, opts.python or sys.executable, (opts.workdir or Path.cwd()).resolve(),
+                   resources, plan, opts.python or sys.executable, (opts.workdir or Path.cwd()).resolve(),
                    nodes=nodes, signal_seconds=opts.signal_seconds)
+
+
+def estimated_times(nodes: dict[str, Node], manifest: Manifest) -> dict[str, str]:
+    """``{stage: --time}`` from :mod:`.estimate` (2x the projected task wall time, at least 10 min)."""
+    from jdof_pipe.scheduler.estimate import estimate_all, slurm_time
+
+    return {e.stage: slurm_time(e.per_task_seconds) for e in estimate_all(nodes, manifest)
+            if e.per_task_seconds is not None}
 
 
 def submit(manifest: Manifest, registry: Registry, targets: list[str] | None = None, *, dry_run: bool = False,
            opts: SubmitOptions = SubmitOptions(), echo: Echo = print) -> list[Submission]:
     """Submit ``targets`` (default: the manifest's stages) and every unfinished stage they need."""
     nodes = resolve(manifest, registry, targets)
+    times = estimated_times(nodes, manifest)
     jobs: dict[str, str] = {}  # stage -> job id (real, or a placeholder in a dry run)
     widths: dict[str, int] = {}
     out: list[Submission] = []
@@ -114,7 +130,7 @@ def submit(manifest: Manifest, registry: Registry, targets: list[str] | None = N
             echo(f"{name} {node.key}: job {active} is still queued or running, not submitted again")
             continue
         deps = [jobs[up] for up in dict.fromkeys(node.inputs.values()) if up in jobs]
-        text = render_script(job_spec(node, plan, manifest, opts))
+        text = render_script(job_spec(node, plan, manifest, opts, times.get(name)))
         dep_args = [f"--dependency=afterok:{':'.join(deps)}"] if deps else []
         if dry_run:
             jobs[name] = f"<job of {name}>"
