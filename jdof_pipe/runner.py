@@ -71,7 +71,8 @@ def run_node(node: Node, inputs: dict[str, Entry], manifest: Manifest, *, shard_
              + (f" ({', '.join(todo[:8])}{' ...' if len(todo) > 8 else ''})" if todo else ""))
         return report
     if meta is None:
-        entry.create({"params": node.params, "inputs": {r: {"stage": node.inputs[r], "key": k}
+        entry.create({"manifest": str(manifest.path), "params": node.params,
+                      "inputs": {r: {"stage": node.inputs[r], "key": k}
                       for r, k in node.input_keys.items()}, "extra": node.extra,
                       "code_version": node.stage.version, "jdof_pipe_version": _version(), "parts": parts,
                       "sharded": node.stage.sharded})
@@ -165,9 +166,9 @@ def run(manifest: Manifest, registry: Registry, targets: list[str] | None = None
             status = "complete" if rep.complete else "incomplete (other shards pending)"
             echo(f"{name} {node.key}: built {len(rep.built)}, already done {rep.skipped}"
                  + (f", other shards {rep.not_mine}" if rep.not_mine else "") + f" -> {status}")
-            if rep.complete and node.stage.notes is not None:
-                for line in node.stage.notes(node.entry):
-                    echo(f"{name} {node.key}: {line}")
+        if not dry_run and rep.complete and node.stage.notes is not None:
+            for line in node.stage.notes(node.entry):
+                echo(f"{name} {node.key}: {line}")
         if not rep.complete and not dry_run:
             break  # downstream stages need this one complete
         if dry_run and not rep.complete:

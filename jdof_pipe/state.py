@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 from jdof_pipe.cache.store import iter_entries
 from jdof_pipe.resolve import Node
@@ -20,8 +21,10 @@ class State:
         return self.state
 
 
-def node_state(node: Node) -> State:
-    """``stale`` = this key has no entry but the stage has entries under other keys (outdated);
+def node_state(node: Node, manifest_path: Path | None = None) -> State:
+    """``stale`` = this key has no entry but the stage has one under another key that was built
+    from the same manifest file (``manifest_path``; its params or inputs changed since);
+    ``missing`` = never built from this manifest (the cache may hold other manifests' entries);
     ``unreadable`` = its meta.json is damaged (``run`` moves it aside and rebuilds it)."""
     if node.entry.meta_problem():
         return State("unreadable", 0, None)
@@ -33,5 +36,9 @@ def node_state(node: Node) -> State:
             return State("done", total, total)
         return State("partial", done, total)
     stage_dir = node.entry.root / node.name
-    others = stage_dir.is_dir() and any(e.stage == node.name for e in iter_entries(node.entry.root))
-    return State("stale" if others else "missing", 0, None)
+    if manifest_path is None or not stage_dir.is_dir():
+        return State("missing", 0, None)
+    mine = str(Path(manifest_path).resolve())
+    ours = any(e.stage == node.name and not e.meta_problem() and (e.meta() or {}).get("manifest") == mine
+               for e in iter_entries(node.entry.root))
+    return State("stale" if ours else "missing", 0, None)

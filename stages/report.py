@@ -91,6 +91,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
 STAGE = Stage(
     name="report", version="1", doc="a self-contained HTML report: metric tables, loss curves, sample pictures",
     params=PARAMS, outputs=["report.html"], parts=lambda ctx: ["report"], run_part=_run_part, inputs=_inputs,
+    notes=lambda entry: [f"the report: {entry.file('report.html')}"],
     key_extra=_key_extra,
     resources=Resources(cpus=1, mem="2G", time="00:20:00"), sharded=False,
 )

@@ -112,9 +112,14 @@ def test_noop_rerun_plan_verify_gc(tmp_path: Path) -> None:
     plan = json.loads(_cli("plan", "-m", str(man), "--cache-root", str(cache), "--json").stdout)
     assert plan["stages"][0]["state"] == "done"
 
-    # a changed param: the old entry becomes stale, gc removes it once the new one is the manifest's
+    # another manifest's entry in the cache: this one has never built the stage, so it is missing
     man2 = _manifest(tmp_path, drives=2, frames=5, name="m2.yaml")
     plan2 = json.loads(_cli("plan", "-m", str(man2), "--cache-root", str(cache), "--json").stdout)
+    assert plan2["stages"][0]["state"] == "missing" and plan2["stages"][0]["key"] != plan["stages"][0]["key"]
+    # a changed param in the same manifest file: its old entry is stale, gc removes it once the
+    # new one is the manifest's
+    man.write_text(man2.read_text())
+    plan2 = json.loads(_cli("plan", "-m", str(man), "--cache-root", str(cache), "--json").stdout)
     assert plan2["stages"][0]["state"] == "stale" and plan2["stages"][0]["key"] != plan["stages"][0]["key"]
     res = _cli("cache", "gc", "-m", str(man2), "--cache-root", str(cache), "--dry-run")
     assert f"would remove synth/{plan['stages'][0]['key']}" in res.stdout

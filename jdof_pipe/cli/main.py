@@ -69,7 +69,7 @@ def plan(manifest_path: Path, cache_root: Path | None, as_json: bool, estimate: 
         costs = {e.stage: e for e in estimate_all(dag, manifest, nodes, cpus)}
     rows = []
     for name, node in dag.items():
-        st = node_state(node)
+        st = node_state(node, manifest.path)
         row = {"stage": name, "key": node.key, "state": st.state, "done_parts": st.done,
                "total_parts": st.total, "inputs": {r: dag[u].key for r, u in node.inputs.items()},
                "path": str(node.entry.path)}

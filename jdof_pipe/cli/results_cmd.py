@@ -139,7 +139,8 @@ def results(manifest_path: Path, cache_root: Path | None) -> None:
             click.echo("  " + line)
         for ref in DEPTH_REFERENCES:
             if f"trained_beats_{ref}" in summary:
-                better = [k for k, v in summary[f"trained_beats_{ref}"].items() if v]
+                names = dict(DEPTH_COLS)
+                better = [names.get(k, k) for k, v in summary[f"trained_beats_{ref}"].items() if v]
                 click.echo(f"  trained beats {ref} on {len(better)} of 7 metrics: {', '.join(better) or 'none'}")
         shown = True
     report = nodes.get("report")

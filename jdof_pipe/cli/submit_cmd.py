@@ -68,7 +68,7 @@ def status(manifest_path: Path, cache_root: Path | None, as_json: bool) -> None:
     have_squeue = shutil.which("squeue") is not None
     rows = []
     for name, node in resolve(manifest, registry).items():
-        st = node_state(node)
+        st = node_state(node, manifest.path)
         jobs = load_jobs(node.entry)
         row = {"stage": name, "key": node.key, "state": st.state, "done_parts": st.done, "total_parts": st.total,
                "submissions": len(jobs), "job_id": None, "tasks": {}, "job_state": None}
