@@ -47,12 +47,15 @@ stages:
     # dynamic regions training the PoseNet only (depth_input full, dynamic_depth false), smoothness,
     # at most 3 dynamic regions per sample, an EMA of the weights (the raw ones swing by 0.1-0.2 AbsRel
     # between evaluations 50 steps apart) and a cosine lr. L_flow against the cached DIS flow
-    # (flow_target initial) and the distilled FlowNet are the cold start. No refresh: the masks a
-    # refresh can make at this budget are worse than the DIS ones (rigid mode: precision 0.1).
+    # (flow_target initial) and the distilled FlowNet are the cold start; lambda 0.3 (L_flow is in pixels
+    # of the 208x64 training size, ~6x smaller than at the paper's 1216x352): at the paper's 0.1 one
+    # training seed in three collapsed to a constant depth. No refresh: the masks a refresh can make
+    # at this budget are worse than the DIS ones (rigid mode: precision 0.1).
     params: {method: paper, models: demo, epochs: 12, max_steps_per_epoch: null, batch_size: 4, lr_depth: 0.001,
              lr_pose: 0.001, lr_flow: 0.001, lr_schedule: cosine, ema_decay: 0.99, refresh_every: 0,
              num_workers: 1, checkpoint_every: 0, max_regions: 3, flow_target: initial, flownet_init: pretrain,
-             depth_hold_steps: 10, automask: true, depth_input: full, dynamic_depth: false, smoothness_weight: 0.001}
+             depth_hold_steps: 10, automask: true, depth_input: full, dynamic_depth: false, smoothness_weight: 0.001,
+             flow_weight: 0.3}
     resources: {cpus: 2, gpus: 0, mem: 8G, time: "01:00:00"}
   train-baseline:
     # monodepth2 with train's params (epochs, steps, batch, lr, EMA, widths, seed offset): the
