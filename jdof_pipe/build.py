@@ -16,11 +16,10 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from tqdm import tqdm
-
 from jdof_pipe.cache.entry import FINAL
 from jdof_pipe.cache.reads import check_reads
 from jdof_pipe.errors import Interrupted, StageFailed, UserError
+from jdof_pipe.progress import progress
 from jdof_pipe.registry import Registry
 from jdof_pipe.stage import Context
 
@@ -118,7 +117,7 @@ def _stop_pool_workers(pool: ProcessPoolExecutor) -> None:
 
 def build_parts(ctx: Context, parts: list[str], workers: int, pooled: bool) -> dict[str, str]:
     results: dict[str, str] = {}
-    bar = tqdm(total=len(parts), desc=ctx.stage.name, unit="part", disable=None, file=sys.stderr)
+    bar = progress(len(parts), ctx.stage.name, "part")
     try:
         if workers <= 1 or len(parts) <= 1 or not pooled:
             for part in parts:

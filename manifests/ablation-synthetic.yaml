@@ -2,7 +2,7 @@
 #   M (monodepth2 baseline) and S (per-region segmentation method), each without and with the
 #   bilateral error (BiE), S at T_R = min_area 1000 / 3000 / 5000 (px at 352x1216, scaled with the
 #   image area to the working size). Same data, same seeds, same budget for every variant.
-#     jdof-pipe ablation -m manifests/ablation-synthetic.yaml            # full study, ~45 min on 2 cores
+#     jdof-pipe ablation -m manifests/ablation-synthetic.yaml            # full study, 3 seeds: ~45 min on 2 cores
 #     jdof-pipe ablation -m manifests/ablation-synthetic.yaml --quick    # CI smoke run, well under 5 min
 #     jdof-pipe ablation -m manifests/ablation-synthetic.yaml --dry-run  # variants, keys, time plan
 # It writes docs/ABLATION.md and docs/ablation.json (--out) and one report.html for the study.
@@ -40,15 +40,16 @@ stages:
     params: {title: "jdof-pipe ablation (synthetic)"}
 
 ablation:
-  seeds: [0]                 # train seed_offset values: every variant trains once per seed
+  seeds: [0, 1, 2]           # train seed_offset values: every variant trains once per seed (mean ± std)
   report_variant: s-bie-3000
-  budget_minutes: 60
+  budget_minutes: 150
   threads: 1                 # torch threads: on a shared 2-core machine 2 threads ran 3-10x slower
   # Seconds per optimiser step at 416x128, batch 4, demo nets, 1 thread, measured on the shared 2-core
   # machine under a load of ~4: monodepth2 2.1 (w/o BiE) to 3.1 (with BiE); the paper method ~0.5 plus
   # ~3 per masked copy per sample (the DIS masks give 5.4 copies at T_R 1000, 2.8 at 3000; the plan reads
   # them from the segment entries). Overhead: start-up, the mask refresh and the two evaluations.
-  # Planned: ~43 min for the 8 runs (refreshed masks are assumed to have as many regions as DIS's).
+  # Planned: ~43 min for the 8 runs of one seed (refreshed masks are assumed to have as many regions as
+  # DIS's); 3 seeds: 24 runs.
   estimate: {step_seconds: {paper: 0.5, monodepth2: 2.6}, copy_seconds: 3.0, overhead_seconds: 40,
              shared_seconds: 60}
   variants:                  # the paper's row order
@@ -61,6 +62,7 @@ ablation:
     - {id: s-bie-3000, label: "S (with BiE)", train: {method: paper, bilateral: true}, segment: {min_area: 3000}}
     - {id: s-bie-5000, label: "S (with BiE)", train: {method: paper, bilateral: true}, segment: {min_area: 5000}}
   quick:                     # --quick: the same study on a tiny world, one step per epoch (CI smoke)
+    seeds: [0]
     budget_minutes: 5
     estimate: {step_seconds: {paper: 0.2, monodepth2: 0.4}, copy_seconds: 0.2, overhead_seconds: 2, shared_seconds: 8}
     stages:

@@ -26,7 +26,6 @@ import csv
 import io
 import json
 import math
-import sys
 from typing import TYPE_CHECKING, Any, Mapping
 
 from jdof_pipe.errors import UserError
@@ -95,7 +94,7 @@ def _train(ctx: Context, w: PartWriter, device: Any) -> None:
     import torch
     import torch.distributed as dist
 
-    from tqdm import tqdm
+    from jdof_pipe.progress import progress
 
     from jdof_pipe.checkpoint import save_flownet
     from jdof_pipe.data.shard_entry import shard_list
@@ -122,7 +121,7 @@ def _train(ctx: Context, w: PartWriter, device: Any) -> None:
     world = dist.get_world_size() if dist.is_initialized() else 1
     total = config.epochs * math.ceil(math.ceil(sum(counts) / world) / p["batch_size"])  # pad policy
     total = min(total, config.max_steps or total)
-    with tqdm(total=total, desc="flow-pretrain", unit="step", disable=None, leave=False, file=sys.stderr) as bar:
+    with progress(total, "flow-pretrain", "step", leave=False) as bar:
         def log(row: dict[str, Any]) -> None:
             bar.update(1)
             extra = {"epe": f"{row['epe']:.3f}"} if "epe" in row else {"occ": f"{row['occluded']:.2f}"}

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
@@ -28,7 +27,7 @@ def predict(checkpoint: Path, inputs: tuple[str, ...], out: Path, batch_size: in
     Each folder or video is a sequence (its own sub-folder of --out); loose images form one
     sequence in the order given. Depth from a monocular self-supervised net is relative (up to scale).
     """
-    from tqdm import tqdm
+    from jdof_pipe.progress import progress
 
     from jdof_pipe.errors import UserError
     from jdof_pipe.device import resolve_device
@@ -47,7 +46,7 @@ def predict(checkpoint: Path, inputs: tuple[str, ...], out: Path, batch_size: in
     depth = DepthPredictor(nets.depth, nets.config.min_depth, nets.config.max_depth, size, dev)
     flow_fn = FlowPredictor(nets.flow, size, dev) if flow else None
     total = sum(s.count for s in sequences)
-    with tqdm(total=total or None, desc="predict", unit="frame", file=sys.stderr, disable=None) as bar:
+    with progress(total or None, "predict", "frame") as bar:
         counts = predict_sequences(sequences, out, depth, flow_fn, batch_size, bar.update)
     click.echo(f"wrote {counts.frames} depth maps and {counts.flows} flows to {out} "
                f"(working size {size[0]}x{size[1]}, {dev})")

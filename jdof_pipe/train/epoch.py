@@ -3,13 +3,11 @@ preemption check (:mod:`jdof_pipe.train.preempt`) at each step boundary."""
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass
 from typing import Callable, Iterable
 
-from tqdm import tqdm
-
+from jdof_pipe.progress import progress
 from jdof_pipe.train.batch import to_device
 from jdof_pipe.train.config import TrainConfig
 from jdof_pipe.train.ddp import DistEnv, autocast, mean_over_ranks
@@ -48,8 +46,7 @@ def run_epoch(tr: Trainer, batches: Iterable[dict], total_steps: int, num_sample
     logged (every rank computes them; rank 0 writes them). ``num_samples``: the rank's epoch size."""
     cfg, env, st = tr.cfg, tr.env, tr.state
     done = st.consumed // cfg.batch_size
-    bar = tqdm(total=total_steps, initial=done, desc=f"train epoch {st.epoch}", unit="step",
-               disable=None if env.is_main else True, file=sys.stderr, leave=False)
+    bar = progress(total_steps, f"train epoch {st.epoch}", "step", initial=done, show=env.is_main, leave=False)
     rows: list[dict] = []
     it = iter(batches)
     tr.nets.train()
