@@ -13,7 +13,7 @@ DEMO_MANIFEST ?= manifests/synthetic-demo.yaml
 $(BIN)/jdof-pipe: pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --disable-pip-version-check $(TORCH_SPEC)
-	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test]'
+	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test,onnx]'
 	touch $@
 
 install: $(BIN)/jdof-pipe

@@ -149,12 +149,14 @@ def stages_cmd(markdown: bool) -> None:
 def _register_subcommands() -> None:
     from jdof_pipe.cli.ablation_cmd import ablation
     from jdof_pipe.cli.cache_cmd import cache
+    from jdof_pipe.cli.export_cmd import export
     from jdof_pipe.cli.predict_cmd import predict
     from jdof_pipe.cli.results_cmd import results
     from jdof_pipe.cli.submit_cmd import status, submit
 
     cli.add_command(cache)
     cli.add_command(predict)
+    cli.add_command(export)
     cli.add_command(submit)
     cli.add_command(status)
     cli.add_command(results)

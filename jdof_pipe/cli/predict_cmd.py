@@ -10,8 +10,9 @@ DEFAULT_SIZE = (416, 128)
 
 
 @click.command("predict")
-@click.option("--checkpoint", "checkpoint", required=True, type=click.Path(dir_okay=False, path_type=Path),
-              help="A train checkpoint (the train stage's checkpoint.pt).")
+@click.option("--checkpoint", "checkpoint", required=True, type=click.Path(path_type=Path),
+              help="A train checkpoint (the train stage's checkpoint.pt), or a folder written by "
+                   "`jdof-pipe export` (run with onnxruntime or TorchScript).")
 @click.argument("inputs", metavar="INPUT...", nargs=-1, required=True)
 @click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path), help="Output folder.")
 @click.option("--batch-size", type=int, default=8, show_default=True, help="Frames per forward pass.")
@@ -40,11 +41,20 @@ def predict(checkpoint: Path, inputs: tuple[str, ...], out: Path, batch_size: in
     if batch_size < 1:
         raise UserError(f"predict: --batch-size must be >= 1, got {batch_size}")
     sequences = collect_inputs(inputs)
-    dev = resolve_device(device, where="--device")
-    nets = load_nets(checkpoint, dev)
-    size = (width, height) if width is not None and height is not None else (nets.input_size or DEFAULT_SIZE)
-    depth = DepthPredictor(nets.depth, nets.config.min_depth, nets.config.max_depth, size, dev)
-    flow_fn = FlowPredictor(nets.flow, size, dev) if flow else None
+    if checkpoint.is_dir():  # an export folder: its own working size and runtime (CPU)
+        from jdof_pipe.export.runtime import load_exported
+
+        if width is not None:
+            raise UserError("predict: an export folder has its working size fixed in model.json; drop --width/--height")
+        depth, flow_exported, info = load_exported(checkpoint)
+        flow_fn = flow_exported if flow else None
+        size, dev = depth.size, f"{info['format']} export"
+    else:
+        dev = resolve_device(device, where="--device")
+        nets = load_nets(checkpoint, dev)
+        size = (width, height) if width is not None and height is not None else (nets.input_size or DEFAULT_SIZE)
+        depth = DepthPredictor(nets.depth, nets.config.min_depth, nets.config.max_depth, size, dev)
+        flow_fn = FlowPredictor(nets.flow, size, dev) if flow else None
     total = sum(s.count for s in sequences)
     with progress(total or None, "predict", "frame") as bar:
         counts = predict_sequences(sequences, out, depth, flow_fn, batch_size, bar.update)
