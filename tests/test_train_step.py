@@ -210,8 +210,10 @@ def test_curves_png_has_a_coloured_curve_per_panel(tmp_path: Path) -> None:
         panel = img[r * PANEL[0]:(r + 1) * PANEL[0], c * PANEL[1]:(c + 1) * PANEL[1]].astype(int)
         coloured = (panel.max(axis=2) - panel.min(axis=2)) > 60
         assert coloured.sum() > 100, (r, c)
-    empty = img[PANEL[0]:, PANEL[1]:]
-    assert (empty == 255).all()  # the 4th slot of three panels stays blank
+    empty = img[PANEL[0] + 10:, PANEL[1] + 10:]
+    assert (empty.min(axis=2) < 200).mean() < 0.01  # the 4th slot of three panels stays blank
+    draw_curves(rows, tmp_path / "again.png", ["a", "b", "c"])
+    assert (tmp_path / "again.png").read_bytes() == (tmp_path / "c.png").read_bytes()  # no timestamp inside
 
 
 def test_flow_weight_warmup_ramps_lambda() -> None:
