@@ -111,6 +111,8 @@ def _parts(ctx: Context) -> list[str]:
 def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     import numpy as np
 
+    from jdof_pipe.flow.layout import flow_file, stats_file
+
     if p_is_net(ctx.params):
         import torch
 
@@ -135,18 +137,20 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
             from jdof_pipe.flow.rigid import RigidFlow, flow_and_rigid
 
             flows, rigids = flow_and_rigid(samples, net, RigidFlow(path, p["device"]), p["batch_size"])
-            save_npz(w.path(f"rigid/{part}.npz"), {k: v.astype(np.float16) for k, v in rigids.items()})
+            save_npz(w.path(flow_file(part, rigid=True)), {k: v.astype(np.float16) for k, v in rigids.items()})
         else:
             flows = net.flow_many(samples, p["batch_size"])
-    save_npz(w.path(f"flow/{part}.npz"), {k: v.astype(np.float16) for k, v in flows.items()})
+    save_npz(w.path(flow_file(part)), {k: v.astype(np.float16) for k, v in flows.items()})
     mags = [float(np.linalg.norm(v, axis=-1).mean()) for v in flows.values()]
-    w.path(f"stats/{part}.json").write_text(json.dumps({"samples": len(flows), "mean_magnitude_px":
-                                                        float(np.mean(mags)) if mags else 0.0}) + "\n")
+    w.path(stats_file(part)).write_text(json.dumps({"samples": len(flows), "mean_magnitude_px":
+                                                    float(np.mean(mags)) if mags else 0.0}) + "\n")
 
 
 def _finalize(ctx: Context, w: PartWriter) -> None:
-    stats = {p: json.loads(ctx.entry.file(f"stats/{p}.json").read_text()) for p in ctx.entry.parts()}
     from jdof_pipe.flow.dis import stage_options
+    from jdof_pipe.flow.layout import stats_file
+
+    stats = {p: json.loads(ctx.entry.file(stats_file(p)).read_text()) for p in ctx.entry.parts()}
 
     options = "".join(f" {k}={v}" for k, v in stage_options(ctx.params).items())
     source = {"dis": f"dis {ctx.params['dis_preset']}{options}",

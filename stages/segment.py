@@ -69,8 +69,9 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     from jdof_pipe.cache.lineage import upstream_entry
     from jdof_pipe.data.shard_entry import intrinsics_at, part_intrinsics, stored_size
     from jdof_pipe.errors import UserError
-    from jdof_pipe.npzio import load_npz, save_npz
+    from jdof_pipe.npzio import save_npz
     from jdof_pipe.segmentation import region_stats, segment_motion
+    from jdof_pipe.flow.layout import load_flows
     from jdof_pipe.segmentation.layout import labels_file, quality_file, regions_file
     from jdof_pipe.segmentation.quality import add_counts, empty_counts, frame_counts
     from jdof_pipe.segmentation.rigid import load_rigid_flows
@@ -82,7 +83,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     shards = upstream_entry(flow_entry, "shards", "the segment stage reads each sample's K")
     samples, size = part_intrinsics(shards, part), stored_size(shards)
     world, no_gt = world_of(shards)
-    flows = load_npz(flow_entry.file(f"flow/{part}.npz"))
+    flows = load_flows(flow_entry, part)
     rigids = load_rigid_flows(flow_entry, part, flows) if p["mode"] == "rigid" else {}
     labels, labels_t1, rows = {}, {}, []
     counts, without_gt = empty_counts(), 0

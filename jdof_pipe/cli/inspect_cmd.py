@@ -34,7 +34,7 @@ def show_sample(key: str, manifest_path: Path, cache_root: Path | None, out: Pat
 
     from jdof_pipe.data.shard_entry import iter_part_frames, shard_list
     from jdof_pipe.data.triplet import sanitize_key
-    from jdof_pipe.npzio import load_npz
+    from jdof_pipe.flow.layout import load_flows
     from jdof_pipe.segmentation.layout import load_labels
     from jdof_pipe.viz.flow_color import flow_to_rgb
     from jdof_pipe.viz.overlay import overlay_labels, side_by_side
@@ -50,7 +50,7 @@ def show_sample(key: str, manifest_path: Path, cache_root: Path | None, out: Pat
     sample = next(s for s in iter_part_frames(shards, part) if s["key"] == key)
     panels = [sample["cur"]]
     if "flow" in entries:
-        flow = load_npz(entries["flow"].file(f"flow/{part}.npz"))[key].astype(np.float32)
+        flow = load_flows(entries["flow"], part)[key].astype(np.float32)
         panels.append(flow_to_rgb(flow))
     if "segment" in entries:
         labels = load_labels(entries["segment"], part)[key]

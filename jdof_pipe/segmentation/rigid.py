@@ -60,9 +60,10 @@ def load_rigid_flows(flow_entry: "Entry", part: str, keys: Iterable[str]) -> dic
     written by the flow stage with ``rigid: true``), one for each of ``keys``; a UserError when the
     entry has none or lacks a key."""
     from jdof_pipe.errors import UserError
+    from jdof_pipe.flow.layout import flow_file
     from jdof_pipe.npzio import load_npz
 
-    path = flow_entry.file(f"rigid/{part}.npz")
+    path = flow_entry.file(flow_file(part, rigid=True))
     if not path.is_file():
         raise UserError(f"{flow_entry.path}: segment mode rigid needs the flow entry's rigid flows (rigid/{part}.npz): "
                         "build it with flow params source: checkpoint, rigid: true and a kind: train checkpoint")

@@ -16,6 +16,7 @@ from torch.utils.data import DataLoader
 from jdof_pipe.cache.entry import Entry
 from jdof_pipe.data.shard_entry import shard_list
 from jdof_pipe.data.stream import TripletStream, join_npz, npz_lookup
+from jdof_pipe.flow.layout import flow_files
 from jdof_pipe.segmentation.layout import has_labels_t1, label_files
 from jdof_pipe.train.batch import collate
 from jdof_pipe.train.ddp import DistEnv
@@ -30,7 +31,7 @@ def label_lookup(segment: Entry, t1: bool = False) -> dict[str, tuple[str, str]]
 
 def flow_lookup(flow: Entry) -> dict[str, tuple[str, str]]:
     """``{sample key: (flow npz, array name)}`` over every part of a complete flow entry."""
-    return npz_lookup([flow.file(f"flow/{p}.npz") for p in flow.parts()])
+    return npz_lookup(flow_files(flow))
 
 
 def make_stream(shards: Entry, seed: int, epoch: int, batch_size: int, env: DistEnv,

@@ -1,0 +1,34 @@
+"""A flow entry's files, the one owner of their paths (written by ``stages/flow.py``; read by the
+segment stage, the trainer's cached-flow join, ``cache show-sample`` and the rigid-mask reader)::
+
+    flow/<part>.npz    {sample key: (H, W, 2) float16 flow t -> t+1, px of the shard's working size}
+    rigid/<part>.npz   the same for the rigid flow of a checkpoint's depth + pose (``rigid: true``)
+    stats/<part>.json  {samples, mean_magnitude_px, ...}
+    summary.json       the whole entry (finalize)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from jdof_pipe.cache.entry import Entry
+from jdof_pipe.npzio import load_npz
+
+
+def flow_file(part: str, rigid: bool = False) -> str:
+    """The entry-relative path of one part's flows (or rigid flows)."""
+    return f"{'rigid' if rigid else 'flow'}/{part}.npz"
+
+
+def stats_file(part: str) -> str:
+    return f"stats/{part}.json"
+
+
+def load_flows(flow: Entry, part: str, rigid: bool = False) -> dict[str, np.ndarray]:
+    """``{sample key: (H, W, 2) float16}`` of one part."""
+    return load_npz(flow.file(flow_file(part, rigid)))
+
+
+def flow_files(flow: Entry) -> list:
+    """Every part's flow file, in part order."""
+    return [flow.file(flow_file(p)) for p in flow.parts()]
