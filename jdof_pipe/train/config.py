@@ -11,6 +11,12 @@ from jdof_pipe.models import ModelConfig
 _CONVERT = {"int": int, "float": float, "bool": bool, "str": str}
 
 
+def cached_flow_target(method: str, flow_target: str) -> bool:
+    """Whether L_flow's target is a cached flow entry (``initial`` / ``cached``; only the paper's
+    method has L_flow). The one statement of that rule; the policy is :mod:`.flow_target`."""
+    return method == "paper" and flow_target in ("cached", "initial")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """One training run, field for field the ``train`` stage's params of the same names: their
@@ -70,7 +76,7 @@ class TrainConfig:
     @property
     def uses_cached_flow(self) -> bool:
         """L_flow's target is a cached flow entry (:class:`jdof_pipe.train.flow_target.FlowTarget`)."""
-        return self.method == "paper" and self.flow_target in ("cached", "initial")
+        return cached_flow_target(self.method, self.flow_target)
 
     @property
     def uses_masks(self) -> bool:

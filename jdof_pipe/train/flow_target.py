@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from jdof_pipe.cache.entry import Entry
-from jdof_pipe.train.config import TrainConfig
+from jdof_pipe.train.config import TrainConfig, cached_flow_target
 from jdof_pipe.train.refresh import flow_of
 
 
@@ -34,7 +34,7 @@ class FlowTarget:
     @property
     def cached(self) -> bool:
         """True when L_flow's target is a cached flow entry (``initial`` or ``cached``)."""
-        return self.method == "paper" and self.kind in ("cached", "initial")
+        return cached_flow_target(self.method, self.kind)
 
     def first(self) -> Entry | None:
         """The cached flow of the run's start (the loss probe's too)."""
