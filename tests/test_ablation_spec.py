@@ -33,7 +33,10 @@ def _keys(run, stage: str) -> str:
 
 
 def test_the_bundled_study_has_the_papers_eight_rows_in_order() -> None:
-    _, spec, _, runs = _study()
+    _, spec, _, every = _study()
+    assert spec.budget(False).seeds == (0, 1, 2) and len(every) == 24  # each row over three seeds
+    assert [r.seed_offset for r in every[:3]] == [0, 1, 2]
+    runs = [r for r in every if r.seed_offset == 0]
     rows = [(r.row.kind, r.row.bilateral, r.row.min_area) for r in runs]
     assert rows == [("M", False, None), ("S", False, 1000), ("S", False, 3000), ("S", False, 5000),
                     ("M", True, None), ("S", True, 1000), ("S", True, 3000), ("S", True, 5000)]
@@ -44,7 +47,9 @@ def test_the_bundled_study_has_the_papers_eight_rows_in_order() -> None:
 
 
 def test_variants_share_everything_upstream_of_train_and_differ_in_train() -> None:
-    m, _, _, runs = _study()
+    m, _, _, every = _study()
+    assert len({_keys(r, "train") for r in every}) == 24  # 8 variants x 3 seeds, all distinct
+    runs = [r for r in every if r.seed_offset == 0]
     train = [_keys(r, "train") for r in runs]
     assert len(set(train)) == 8
     for stage in ("synth", "shard", "flow", "export-gt"):
@@ -66,7 +71,8 @@ def test_quick_overrides_the_shared_budget_and_keys() -> None:
     assert shared.stage_params["synth"]["width"] == 192 and full_shared.stage_params["synth"]["width"] == 416
     assert shared.stage_params["train"]["max_steps_per_epoch"] == 1
     assert {_keys(r, "shard") for r in quick}.isdisjoint({_keys(r, "shard") for r in full})
-    assert spec.budget(True).budget_minutes == 5 and spec.budget(False).budget_minutes == 60
+    assert spec.budget(True).budget_minutes == 5 and spec.budget(False).budget_minutes == 150
+    assert spec.budget(True).seeds == (0,) and len(quick) == 8  # the CI smoke run: one seed
     # plan without a built shard entry: (4 drives - 1 test) x (5 - 2) frames = 9 triplets, batch 2
     # -> 5 steps per epoch capped at 1, 2 epochs -> 2 steps per run
     p = plan(quick, shared, REG, spec.budget(True).estimate)
