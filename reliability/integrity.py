@@ -38,20 +38,24 @@ def meta_unreadable(world: World, base_seed: int) -> Result:
     ls = _cache(world, "ls")
     plan = cli("plan", "-m", str(world.manifest), "--cache-root", str(cache))
     gc = cli("cache", "gc", "-m", str(world.manifest), "--cache-root", str(cache), "--dry-run")
+    results = cli("results", "-m", str(world.manifest), "--cache-root", str(cache))
     run = _run(world, "evaluate-depth")
     after = _cache(world, "verify")
     listed = sum(1 for ln in ls.stdout.splitlines() if ln.strip())
     ok = (verify.returncode == 1 and f"BAD {victim}" in verify.stdout and ls.returncode == 0 and listed == 7
           and "unreadable" in ls.stdout and plan.returncode == 0 and "unreadable" in plan.stdout
-          and gc.returncode == 0 and run.returncode == 0 and "moved the entry" in run.stdout
+          and gc.returncode == 0 and results.returncode == 0 and "skipped segment" in results.stderr
+          and run.returncode == 0 and "moved the entry" in run.stdout
           and after.returncode == 0 and comparable(world.entry("segment", cache)) == comparable(world.entry("segment")))
     obs = (f"verify exit {verify.returncode} ({'names it' if str(victim) in verify.stdout else 'silent'}); ls exit "
-           f"{ls.returncode}, {listed} rows; plan exit {plan.returncode}; gc exit {gc.returncode}; run exit "
+           f"{ls.returncode}, {listed} rows; plan exit {plan.returncode}; gc exit {gc.returncode}; results exit "
+           f"{results.returncode}; run exit "
            f"{run.returncode}; verify after the run exit {after.returncode}; segment outputs equal the reference: "
            f"{comparable(world.entry('segment', cache)) == comparable(world.entry('segment'))}")
     return Result("corrupt-meta-unreadable", "corrupt", f"segment's meta.json truncated at byte {at} + junk; "
-                  "then `cache verify`, `cache ls`, `plan`, `cache gc --dry-run`, `run evaluate-depth`, `cache verify`",
-                  "verify exit 1 naming it; ls lists all 7 (it as unreadable); plan, gc exit 0; run exit 0 moves it "
+                  "then `cache verify`, `cache ls`, `plan`, `cache gc --dry-run`, `results`, `run evaluate-depth`, "
+                  "`cache verify`", "verify exit 1 naming it; ls lists all 7 (it as unreadable); plan, gc exit 0; "
+                  "results exit 0 naming it as skipped; run exit 0 moves it "
                   "aside and rebuilds it equal to the reference; verify clean", obs, ok, seed)
 
 

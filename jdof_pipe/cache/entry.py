@@ -92,6 +92,10 @@ class Entry:
         return list(meta["parts"]) if meta else []
 
     def is_complete(self) -> bool:
+        """Complete per its meta.json; an unreadable meta.json counts as not complete (``run``
+        rebuilds it, ``cache verify`` names it)."""
+        if self.meta_problem():
+            return False
         meta = self.meta()
         return bool(meta) and meta.get("status") == "complete"
 

@@ -118,6 +118,10 @@ def results(manifest_path: Path, cache_root: Path | None) -> None:
 
     manifest, registry = open_manifest(manifest_path, cache_root)
     nodes = resolve(manifest, registry)
+    for node in nodes.values():
+        if node.entry.meta_problem():
+            click.echo(f"skipped {node.name} {node.key}: its meta.json is unreadable "
+                       "(`jdof-pipe cache verify --repair` moves it aside, `run` rebuilds it)", err=True)
     shown = False
     train = nodes.get("train")
     summary = read_train_summary(train.entry) if train is not None and train.entry.is_complete() else None
