@@ -209,13 +209,19 @@ CATALOGUE: list[tuple[str, str, Build]] = [
 ]
 
 
-def _one(world: World, work: Path, base_seed: int, case: str, action: str, build: Build) -> Result:
+def case_site(world: World, work: Path, base_seed: int, case: str) -> tuple[Site, int]:
+    """A case's fresh private folder and seeded RNG, and the seed."""
     seed = derive_seed(base_seed, "input", case)
     folder = work / "input" / case
     shutil.rmtree(folder, ignore_errors=True)
     folder.mkdir(parents=True)
+    return Site(folder, world, random.Random(seed)), seed
+
+
+def _one(world: World, work: Path, base_seed: int, case: str, action: str, build: Build) -> Result:
+    site, seed = case_site(world, work, base_seed, case)
     try:
-        args, needle = build(Site(folder, world, random.Random(seed)))
+        args, needle = build(site)
         res = cli(*args)
     except Exception as exc:  # the case's own setup failed
         return Result(f"input-{case}", "input", action, "exit 2, one line naming it", f"setup raised {exc!r}",
@@ -228,11 +234,8 @@ def _one(world: World, work: Path, base_seed: int, case: str, action: str, build
 
 def split_some_missing(world: World, work: Path, base_seed: int) -> Result:
     """A split line naming a missing frame among good ones: skipped, counted, exit 0."""
-    seed = derive_seed(base_seed, "input", "split-some-missing")
-    folder = work / "input" / "split-some-missing"
-    shutil.rmtree(folder, ignore_errors=True)
-    folder.mkdir(parents=True)
-    site = Site(folder, world, random.Random(seed))
+    site, seed = case_site(world, work, base_seed, "split-some-missing")
+    folder = site.folder
     root = site.kitti()
     missing = 40 + site.rng.randrange(50)
     m = site.shard_manifest(root, [f"{DRIVE} 1 l", f"{DRIVE} {missing} l", f"{DRIVE} 2 l"])

@@ -6,16 +6,14 @@ and expects exit 2 with one ``error:`` line naming the culprit, no traceback, wi
 from __future__ import annotations
 
 import json
-import random
 import resource
-import shutil
 import time
 from pathlib import Path
 
 import yaml
 
-from reliability.badinput import DRIVE, Site, _copy_world_cache, _world_manifest
-from reliability.record import Result, derive_seed
+from reliability.badinput import DRIVE, Site, _copy_world_cache, _world_manifest, case_site
+from reliability.record import Result
 from reliability.world import World, cli, one_line_error, write_manifest
 
 ALIAS_BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
@@ -113,12 +111,9 @@ CATALOGUE = [
 
 
 def _one(world: World, work: Path, base_seed: int, case: str, action: str, build) -> Result:
-    seed = derive_seed(base_seed, "input", case)
-    folder = work / "input" / case
-    shutil.rmtree(folder, ignore_errors=True)
-    folder.mkdir(parents=True)
+    site, seed = case_site(world, work, base_seed, case)
     try:
-        args, needle = build(Site(folder, world, random.Random(seed)))
+        args, needle = build(site)
         t0 = time.perf_counter()
         res = cli(*args, timeout=60, preexec_fn=_limit_memory if case == "yaml-alias-bomb" else None)
         seconds = time.perf_counter() - t0

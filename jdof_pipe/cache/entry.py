@@ -94,9 +94,10 @@ class Entry:
     def is_complete(self) -> bool:
         """Complete per its meta.json; an unreadable meta.json counts as not complete (``run``
         rebuilds it, ``cache verify`` names it)."""
-        if self.meta_problem():
+        try:
+            meta = self.meta()
+        except UserError:
             return False
-        meta = self.meta()
         return bool(meta) and meta.get("status") == "complete"
 
     def mark_complete(self) -> None:
