@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from jdof_pipe.cache.entry import Entry
+from jdof_pipe.cache.mirror import pull_state
 from jdof_pipe.cache.keys import cache_key
 from jdof_pipe.errors import UserError
 from jdof_pipe.manifest.load import resolve_params_raw, stage_overrides
@@ -82,6 +83,9 @@ def resolve(manifest: Manifest, registry: Registry, targets: list[str] | None = 
 
     for name in wanted:
         visit(name)
+    if manifest.cache_url is not None:  # a remote cache: what its store holds, in the local mirror
+        for node in nodes.values():
+            pull_state(node.entry)
     return nodes
 
 

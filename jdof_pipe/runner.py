@@ -17,6 +17,8 @@ from typing import Callable
 
 from jdof_pipe.build import DISK_FULL, build_parts, build_part
 from jdof_pipe.cache.entry import FINAL, Entry
+from jdof_pipe.cache.mirror import STREAMED, pull_entry, pull_inputs, pull_state
+from jdof_pipe.cache.remote import remote_of
 from jdof_pipe.cache.store import quarantine_entry, remove_entry
 from jdof_pipe.errors import UserError
 from jdof_pipe.manifest.model import Manifest
@@ -59,6 +61,8 @@ def run_node(node: Node, inputs: dict[str, Entry], manifest: Manifest, *, shard_
             raise UserError(f"stage {node.name}: input {role!r} (stage {up.stage}, key {up.key}) is not "
                             f"complete; run `jdof-pipe run {up.stage}` first")
     ctx = make_context(node, inputs, manifest, registry)
+    if not dry_run:
+        pull_inputs(inputs.values(), echo)
     meta = entry.meta()
     parts = meta["parts"] if meta else node.stage.parts(ctx)
     done = entry.done_parts()
@@ -82,8 +86,10 @@ def run_node(node: Node, inputs: dict[str, Entry], manifest: Manifest, *, shard_
     entry.sweep_staging()
     results = build_parts(ctx, todo, workers, pooled)
     report.built = [p for p, s in results.items() if s == "built"]
+    pull_state(entry)  # a remote cache: the parts other machines committed meanwhile
     if entry.done_parts() >= set(parts):
         if node.stage.finalize is not None:
+            pull_entry(entry, STREAMED)  # finalize reads every part's files (tars are streamed)
             build_part(ctx, FINAL, wait=True)
         entry.mark_complete()
         report.complete = True
@@ -112,7 +118,7 @@ def shard_from_env(shard_index: int | None, num_shards: int | None) -> tuple[int
 
 def check_cache_root(root: Path) -> None:
     """Create ``root`` if needed and prove it writable; a UserError naming it otherwise (a path under
-    a regular file, a read-only mount, no permission, a full disk)."""
+    a regular file, a read-only mount, no permission, a full disk). A remote cache's store too."""
     try:
         root.mkdir(parents=True, exist_ok=True)
         probe = root / f".write-probe-{os.getpid()}"
@@ -120,6 +126,9 @@ def check_cache_root(root: Path) -> None:
         probe.unlink()
     except OSError as exc:
         raise UserError(f"{root}: cache root is not writable ({exc.strerror or exc})") from None
+    remote = remote_of(root)
+    if remote is not None:
+        remote.check_writable()
 
 
 def run(manifest: Manifest, registry: Registry, targets: list[str] | None = None, *, shard_index: int = 0,
@@ -137,6 +146,7 @@ def run(manifest: Manifest, registry: Registry, targets: list[str] | None = None
         check_cache_root(Path(manifest.cache_root))
     reports = []
     for name, node in nodes.items():
+        pull_state(node.entry)  # a remote cache: the store's view of this entry
         if force and name in wanted and node.entry.path.exists() and not dry_run:
             remove_entry(node.entry)
         n_workers = workers or manifest.workers or os.cpu_count() or 1

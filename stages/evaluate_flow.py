@@ -69,7 +69,7 @@ def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
     _validate(params, manifest)  # also when the stage is only pulled in upstream (not listed, not validated)
     spec = manifest.datasets[params["dataset"]]
-    return {"root": str(spec.root) if spec.root else None}
+    return {"root": spec.location}
 
 
 def _samples(ctx: Context):
@@ -80,8 +80,9 @@ def _samples(ctx: Context):
     if "dataset" in ctx.inputs:
         root = Path(ctx.inputs["dataset"].path) / "flow2015"
     else:
-        assert spec.root is not None  # the manifest gives a kitti_flow2015 dataset its root
-        root = Path(spec.root)
+        from jdof_pipe.data.remote_dataset import local_root
+
+        root = local_root(spec)
     all_samples = list_flow2015_samples(root, p["split"], p["flow_dir"], p["noc_dir"])
     with_gt = [s for s in all_samples if s.flow is not None]
     if not with_gt:

@@ -79,9 +79,9 @@ def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
     _validate(params, manifest)  # also when the stage is only pulled in upstream (not listed, not validated)
     spec = manifest.datasets[params["dataset"]]
-    extra: dict[str, Any] = {"format": spec.format, "root": str(spec.root) if spec.root else None}
+    extra: dict[str, Any] = {"format": spec.format, "root": spec.location}
     if params["gt_dataset"] is not None:
-        extra["gt_root"] = str(manifest.datasets[params["gt_dataset"]].root)
+        extra["gt_root"] = manifest.datasets[params["gt_dataset"]].location
     if params["split"] in manifest.splits and params["protocol"] != "depth_selection":
         extra["split_sha256"] = hashlib.sha256(manifest.splits[params["split"]].read_bytes()).hexdigest()
     return extra
@@ -89,13 +89,18 @@ def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
 
 def _root(ctx: Context) -> Path:
     """The dataset's root: the synth entry, else the manifest's folder (index paths are relative to it)."""
+    from jdof_pipe.data.remote_dataset import split_root
+
     spec = _spec(ctx.manifest, ctx.params["dataset"], "export-gt")
-    return Path(ctx.inputs["dataset"].path) if "dataset" in ctx.inputs else Path(str(spec.root))
+    if "dataset" in ctx.inputs:
+        return Path(ctx.inputs["dataset"].path)
+    return split_root(spec, ctx.manifest.splits.get(ctx.params["split"]))
 
 
 def _frames(ctx: Context):
     from jdof_pipe.data.sources import split_file
     from jdof_pipe.data.splits import parse_split_file
+    from jdof_pipe.data.remote_dataset import local_root
     from jdof_pipe.evaluation.gt_frames import kitti_gt_frames, selection_gt_frames
 
     p = ctx.params
@@ -104,7 +109,7 @@ def _frames(ctx: Context):
     if p["protocol"] == "depth_selection":
         frames, skipped = selection_gt_frames(root, p["subset"])
     else:
-        gt_root = ctx.manifest.datasets[p["gt_dataset"]].root if p["gt_dataset"] else None
+        gt_root = local_root(ctx.manifest.datasets[p["gt_dataset"]]) if p["gt_dataset"] else None
         entries = parse_split_file(split_file(ctx.manifest, spec, p["split"], root))
         frames, skipped = kitti_gt_frames(p["protocol"], root, entries, gt_root)
     if skipped and p["on_missing"] == "error":

@@ -49,7 +49,7 @@ def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
     from jdof_pipe.data.sources import dataset_spec
 
     spec = dataset_spec(manifest, params["dataset"])
-    extra: dict[str, Any] = {"format": spec.format, "root": str(spec.root) if spec.root else None}
+    extra: dict[str, Any] = {"format": spec.format, "root": spec.location}
     if params["split"] in manifest.splits:
         extra["split_sha256"] = hashlib.sha256(manifest.splits[params["split"]].read_bytes()).hexdigest()
     return extra
@@ -68,10 +68,12 @@ def _root(ctx: Context) -> Path:
     relative to it, so the entry does not depend on where the cache lives)."""
     from jdof_pipe.data.sources import dataset_spec
 
+    from jdof_pipe.data.remote_dataset import split_root
+
     spec = dataset_spec(ctx.manifest, ctx.params["dataset"])
-    root = ctx.inputs["dataset"].path if "dataset" in ctx.inputs else spec.root
-    assert root is not None
-    return Path(root)
+    if "dataset" in ctx.inputs:
+        return Path(ctx.inputs["dataset"].path)
+    return split_root(spec, ctx.manifest.splits.get(ctx.params["split"]))
 
 
 def _triplets(ctx: Context):
@@ -176,7 +178,7 @@ def _finalize(ctx: Context, w: PartWriter) -> None:
 
 def _notes(entry: Any) -> list[str]:
     """The skipped split entries and bad frames, one console line each kind (the lists: summary.json)."""
-    s = json.loads(entry.file("summary.json").read_text())
+    s = (entry.meta() or {}).get("summary") or json.loads(entry.file("summary.json").read_text())
     out = []
     if s["skipped_no_neighbour"]:
         out.append(f"skipped {s['skipped_no_neighbour']} split entries (e.g. {s['skipped'][0]['key']}: "

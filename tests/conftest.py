@@ -28,8 +28,9 @@ def real_data() -> Path:
 
 
 @pytest.fixture(autouse=True)
-def _isolated_cache_env(monkeypatch: pytest.MonkeyPatch) -> None:
+def _isolated_cache_env(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.delenv("JDOF_CACHE", raising=False)
+    monkeypatch.setenv("JDOF_MIRROR", str(tmp_path / "mirror"))  # remote caches' mirrors: never ~/.cache
     monkeypatch.delenv("SLURM_ARRAY_TASK_ID", raising=False)
     monkeypatch.delenv("SLURM_ARRAY_TASK_COUNT", raising=False)
 
@@ -64,3 +65,21 @@ def stage_nets() -> dict:
     from tests.helpers import nets
 
     return nets("stage")
+
+
+@pytest.fixture(scope="module")
+def s3_server():
+    """A real S3 endpoint: moto's server in its own process on 127.0.0.1 (a free port), stopped by
+    PID after the module. Yields its URL; ``s3_env`` points the AWS variables at it."""
+    from tests.s3server import MotoServer
+
+    with MotoServer() as server:
+        yield server
+
+
+@pytest.fixture()
+def s3_env(s3_server, monkeypatch: pytest.MonkeyPatch):
+    """The AWS variables of ``s3_server`` in this test's environment (and its subprocesses')."""
+    for name, value in s3_server.env().items():
+        monkeypatch.setenv(name, value)
+    return s3_server

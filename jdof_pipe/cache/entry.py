@@ -13,6 +13,8 @@ Layout::
 
 A part is complete iff its marker exists. Its files are fsync'ed and renamed into place *before*
 the marker is written, so a crash at any point leaves either a complete part or an absent one.
+Under a mirror of a remote cache (:mod:`jdof_pipe.cache.remote`) every metadata write and part
+commit is also uploaded, the marker last.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from typing import Any
 from jdof_pipe.atomic import fsync_dir, write_json
 from jdof_pipe.cache.keys import sha256_file
 from jdof_pipe.cache.lock import PartLock
+from jdof_pipe.cache.remote import RemoteCache, remote_of
 from jdof_pipe.errors import UserError
 from jdof_pipe.stage import PartWriter
 
@@ -50,6 +53,15 @@ class Entry:
 
     def __repr__(self) -> str:
         return f"Entry({self.stage}/{self.key})"
+
+    @property
+    def remote(self) -> RemoteCache | None:
+        """The object store behind this entry's cache root, when the root is a mirror of one."""
+        return remote_of(self.root)
+
+    def _push_meta(self) -> None:
+        if self.remote is not None:
+            self.remote.push_meta(self)
 
     # -- metadata -----------------------------------------------------------------------------
     @property
@@ -85,6 +97,7 @@ class Entry:
             meta = dict(meta, stage=self.stage, key=self.key, status="partial", created=now_iso(),
                         host=socket.gethostname())
             write_json(self.meta_path, meta)
+            self._push_meta()
             return meta
 
     def parts(self) -> list[str]:
@@ -110,6 +123,7 @@ class Entry:
                 if summary.is_file():
                     meta["summary"] = json.loads(summary.read_text())
                 write_json(self.meta_path, meta)
+                self._push_meta()
             # A kill between a part's marker and the removal of its staging folder leaves that folder
             # behind, and a complete part is never restaged: every part is done now, so none is live.
             for stale in (self.path / ".staging").glob("*"):
@@ -135,6 +149,14 @@ class Entry:
 
     def file(self, rel: str) -> Path:
         return self.path / rel
+
+    def location(self, rel: str) -> str:
+        """Where to read ``rel``: its path, or its store URL when this is a remote cache's mirror and
+        the mirror does not hold it (a shard a training run streams)."""
+        path = self.path / rel
+        if self.remote is not None and not path.is_file():
+            return self.remote.url_of(self, rel)
+        return str(path)
 
     def files(self) -> dict[str, str]:
         """All committed files ``{rel: sha256}`` over every part marker (final included)."""
@@ -216,10 +238,18 @@ class Entry:
             marker["read"] = dict(sorted(read.items()))
         write_json(self.marker_path(writer.part), marker)
         shutil.rmtree(writer.staging, ignore_errors=True)
+        if self.remote is not None:
+            try:
+                self.remote.push_part(self, writer.part, list(files))
+            except BaseException:
+                self.marker_path(writer.part).unlink(missing_ok=True)  # not on the store: not complete
+                raise
         return marker
 
     def drop_part(self, part: str) -> None:
         """Forget a part (its marker); its files are overwritten when it is rebuilt."""
+        if self.remote is not None:
+            self.remote.drop_part(self, part)
         self.marker_path(part).unlink(missing_ok=True)
 
     # -- integrity ----------------------------------------------------------------------------
@@ -261,6 +291,7 @@ class Entry:
                 meta.update(status="partial")
                 meta.pop("completed", None)
                 write_json(self.meta_path, meta)
+                self._push_meta()
         return dropped
 
     def size_bytes(self) -> int:

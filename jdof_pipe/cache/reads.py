@@ -40,6 +40,20 @@ def _sha256(path: Path) -> str:
     return _MEMO[memo_key]
 
 
+_REMOTE_OK: set[tuple[str, str]] = set()  # (url, sha256) checked on the store by this process
+
+
+def _remote_sha256(entry: Entry, rel: str, expected: str) -> str | None:
+    assert entry.remote is not None
+    url = entry.remote.url_of(entry, rel)
+    if (url, expected) not in _REMOTE_OK:
+        found = entry.remote.sha256(entry, rel)
+        if found != expected:
+            return found
+        _REMOTE_OK.add((url, expected))
+    return expected
+
+
 def _files_of(entry: Entry, part: str) -> dict[str, str]:
     marker = entry.marker(part)
     return dict(marker["files"]) if marker else {}
@@ -83,6 +97,11 @@ def check_reads(stage: str, part: str, inputs: Mapping[str, Entry]) -> dict[str,
         for ref, (e, files) in files_read(entry, part).items():
             for rel, digest in sorted(files.items()):
                 path = e.file(rel)
+                if not path.is_file() and e.remote is not None:  # streamed from the store: hash it there
+                    if _remote_sha256(e, rel, digest) != digest:
+                        raise UserError(f"stage {stage} part {part}: input {e.remote.url_of(e, rel)} is missing "
+                                        "or changed on the store (sha256 mismatch); not building on it")
+                    continue
                 if not path.is_file():
                     raise UserError(f"stage {stage} part {part}: input {e.stage}/{e.key} lost {rel}; run "
                                     "`jdof-pipe cache verify --repair`, then rerun (it rebuilds that part first)")

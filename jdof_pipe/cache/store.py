@@ -22,7 +22,10 @@ def iter_entries(root: Path) -> Iterator[Entry]:
 
 
 def remove_entry(entry: Entry) -> None:
-    """Remove an entry: rename it out of sight first, so no reader sees it half-deleted."""
+    """Remove an entry: rename it out of sight first, so no reader sees it half-deleted (on a
+    remote cache's store too: its meta.json goes first)."""
+    if entry.remote is not None:
+        entry.remote.remove_entry(entry.stage, entry.key)
     trash = entry.root / ".trash" / f"{entry.stage}-{entry.key}-{uuid.uuid4().hex[:8]}"
     trash.parent.mkdir(parents=True, exist_ok=True)
     entry.path.rename(trash)

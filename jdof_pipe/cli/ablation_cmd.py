@@ -23,7 +23,7 @@ from jdof_pipe.cli.common import cache_root_option, manifest_option, open_manife
 @click.option("--workers", type=int, default=None, help="Local process-pool size for sharded stages.")
 @click.option("--threads", type=int, default=None,
               help="torch threads for training (default: the manifest's ablation.threads, else torch's own).")
-def ablation(manifest_path: Path, cache_root: Path | None, quick: bool, out: Path, only: tuple[str, ...],
+def ablation(manifest_path: Path, cache_root: str | None, quick: bool, out: Path, only: tuple[str, ...],
              dry_run: bool, workers: int | None, threads: int | None) -> None:
     """Train and evaluate every variant of the manifest's ablation: section (M / S, with and without
     BiE, each T_R) with the same data, seeds and budget; write OUT, ablation.json and the study's

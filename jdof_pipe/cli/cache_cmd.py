@@ -39,7 +39,7 @@ def _human(n: int) -> str:
 @cache.command("ls")
 @cache_root_option
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-def ls(cache_root: Path | None, as_json: bool) -> None:
+def ls(cache_root: str | None, as_json: bool) -> None:
     """List every entry: stage, key, status, parts, size, creation time."""
     root = default_cache_root(cache_root)
     rows = [_summary(e) for e in iter_entries(root)]
@@ -70,7 +70,7 @@ def _entry(root: Path, ref: str) -> Entry:
 @cache.command("show")
 @click.argument("ref", metavar="STAGE/KEY")
 @cache_root_option
-def show(ref: str, cache_root: Path | None) -> None:
+def show(ref: str, cache_root: str | None) -> None:
     """Print an entry's meta.json and its parts."""
     e = _entry(default_cache_root(cache_root), ref)
     click.echo(json.dumps(e.meta(), indent=2, sort_keys=True))
@@ -84,7 +84,7 @@ def show(ref: str, cache_root: Path | None) -> None:
               default=None, help="Only the entries this manifest resolves to.")
 @cache_root_option
 @click.option("--repair", is_flag=True, help="Forget the damaged parts so that `run` rebuilds only those.")
-def verify(manifest_path: Path | None, cache_root: Path | None, repair: bool) -> None:
+def verify(manifest_path: Path | None, cache_root: str | None, repair: bool) -> None:
     """Re-hash every committed file; exit 1 naming each missing or changed file, each unreadable
     meta.json, and each part built from input files that have changed since (its marker records
     what it read).
@@ -135,7 +135,7 @@ def verify(manifest_path: Path | None, cache_root: Path | None, repair: bool) ->
               type=click.Path(dir_okay=False, path_type=Path), help="Keep what these manifests resolve to (repeatable).")
 @cache_root_option
 @click.option("--dry-run", is_flag=True, help="List what would be removed.")
-def gc(manifest_paths: tuple[Path, ...], cache_root: Path | None, dry_run: bool) -> None:
+def gc(manifest_paths: tuple[Path, ...], cache_root: str | None, dry_run: bool) -> None:
     """Remove entries that no stage of the given manifest(s) resolves to.
 
     A manifest with an ``ablation:`` section also keeps every entry of its study (each variant and

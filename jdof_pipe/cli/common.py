@@ -64,11 +64,12 @@ manifest_option = click.option(
     "-m", "--manifest", "manifest_path", required=True, type=click.Path(dir_okay=False, path_type=Path),
     help="The manifest (YAML) that drives the pipeline.")
 cache_root_option = click.option(
-    "--cache-root", type=click.Path(file_okay=False, path_type=Path), default=None,
-    help="Cache folder; overrides $JDOF_CACHE and the manifest's cache_root.")
+    "--cache-root", type=str, default=None,
+    help="Cache folder or object-storage URL (s3://bucket/prefix, worked on in a local mirror under "
+         "$JDOF_MIRROR); overrides $JDOF_CACHE and the manifest's cache_root.")
 
 
-def open_manifest(path: Path, cache_root: Path | None) -> tuple[Manifest, Registry]:
+def open_manifest(path: Path, cache_root: str | Path | None) -> tuple[Manifest, Registry]:
     """The manifest, checked in full (its ``ablation:`` section too), and the installed stages."""
     from jdof_pipe.ablation.spec import parse_ablation
 
@@ -76,9 +77,24 @@ def open_manifest(path: Path, cache_root: Path | None) -> tuple[Manifest, Regist
     return load_manifest(path, registry, cache_root, sections={"ablation": parse_ablation}), registry
 
 
-def default_cache_root(cache_root: Path | None) -> Path:
+def default_cache_root(cache_root: str | Path | None) -> Path:
+    """The cache folder for commands without a manifest; for a URL its mirror, with every entry's
+    metadata pulled from the store."""
     import os
 
     from jdof_pipe.manifest.load import DEFAULT_CACHE_ROOT
+    from jdof_pipe.storage import is_url, local_path, open_mirror
 
-    return Path(cache_root or os.environ.get("JDOF_CACHE") or DEFAULT_CACHE_ROOT).resolve()
+    value = str(cache_root or os.environ.get("JDOF_CACHE") or DEFAULT_CACHE_ROOT)
+    if not is_url(value):
+        return Path(local_path(value)).expanduser().resolve()
+    from jdof_pipe.cache.entry import Entry
+    from jdof_pipe.cache.mirror import pull_state
+    from jdof_pipe.cache.remote import remote_of
+
+    root = open_mirror(value)
+    remote = remote_of(root)
+    assert remote is not None
+    for stage, key in remote.entries():
+        pull_state(Entry(root, stage, key))
+    return root

@@ -10,7 +10,7 @@ from jdof_pipe.cli.common import cache_root_option, manifest_option, open_manife
 from jdof_pipe.errors import UserError
 
 
-def _complete_nodes(manifest_path: Path, cache_root: Path | None, stages: list[str]):
+def _complete_nodes(manifest_path: Path, cache_root: str | None, stages: list[str]):
     from jdof_pipe.resolve import resolve
 
     manifest, registry = open_manifest(manifest_path, cache_root)
@@ -27,7 +27,7 @@ def _complete_nodes(manifest_path: Path, cache_root: Path | None, stages: list[s
 @manifest_option
 @cache_root_option
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="PNG to write.")
-def show_sample(key: str, manifest_path: Path, cache_root: Path | None, out: Path) -> None:
+def show_sample(key: str, manifest_path: Path, cache_root: str | None, out: Path) -> None:
     """Draw sample KEY: frame t | flow t->t+1 (colour wheel) | motion regions over the frame."""
     import cv2
     import numpy as np
@@ -70,7 +70,7 @@ def show_sample(key: str, manifest_path: Path, cache_root: Path | None, out: Pat
 @click.argument("expression", metavar="FILTER")
 @manifest_option
 @cache_root_option
-def query(expression: str, manifest_path: Path, cache_root: Path | None) -> None:
+def query(expression: str, manifest_path: Path, cache_root: str | None) -> None:
     """List sample keys whose region statistics match FILTER, e.g. "dynamic >= 2".
 
     Columns: dynamic, regions, dynamic_area, dynamic_fraction, max_dynamic_fraction;

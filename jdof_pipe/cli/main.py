@@ -47,7 +47,7 @@ def validate(manifest_path: Path) -> None:
                    "stage in the cache, e.g. a small trial run).")
 @click.option("--nodes", type=int, default=1, show_default=True, help="With --estimate: nodes available.")
 @click.option("--cpus-per-node", type=int, default=None, help="With --estimate: CPUs per node (default: this machine's).")
-def plan(manifest_path: Path, cache_root: Path | None, as_json: bool, estimate: bool, nodes: int,
+def plan(manifest_path: Path, cache_root: str | None, as_json: bool, estimate: bool, nodes: int,
          cpus_per_node: int | None) -> None:
     """Print each stage of the DAG with its cache key and state (done / partial k of n / missing /
     stale / unreadable); with --estimate, its projected cost too."""
@@ -95,7 +95,7 @@ def plan(manifest_path: Path, cache_root: Path | None, as_json: bool, estimate: 
 @click.option("--force", is_flag=True, help="Rebuild STAGE's entry from scratch (upstream entries are kept).")
 @click.option("--dry-run", is_flag=True, help="Print what would be built; build nothing.")
 @click.option("--workers", type=int, default=None, help="Local process-pool size (default: manifest, then CPU count).")
-def run(stage: str, manifest_path: Path, cache_root: Path | None, shard_index: int | None,
+def run(stage: str, manifest_path: Path, cache_root: str | None, shard_index: int | None,
         num_shards: int | None, force: bool, dry_run: bool, workers: int | None) -> None:
     """Run STAGE (or all) of the manifest and whatever it needs upstream; complete entries are skipped.
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 import click
@@ -23,7 +24,8 @@ DEFAULT_SIZE = (416, 128)
 def predict(checkpoint: Path, inputs: tuple[str, ...], out: Path, batch_size: int, device: str,
             width: int | None, height: int | None, flow: bool) -> None:
     """Predict depth (16-bit KITTI png + .npy) and flow to the next frame (KITTI flow png) for each
-    frame of INPUT... (images, folders of images, or video files), with a colour preview per frame.
+    frame of INPUT... (images, folders of images, or video files; paths or fsspec URLs such as
+    s3://bucket/drive/, downloaded first), with a colour preview per frame.
 
     Each folder or video is a sequence (its own sub-folder of --out); loose images form one
     sequence in the order given. Depth from a monocular self-supervised net is relative (up to scale).
@@ -34,12 +36,17 @@ def predict(checkpoint: Path, inputs: tuple[str, ...], out: Path, batch_size: in
     from jdof_pipe.device import resolve_device
     from jdof_pipe.predict import DepthPredictor, FlowPredictor, load_nets
     from jdof_pipe.predict.inputs import collect_inputs
+    from jdof_pipe.predict.remote_inputs import localise
     from jdof_pipe.predict.run import predict_sequences
+    from jdof_pipe.storage import is_url
 
     if (width is None) != (height is None):
         raise UserError("predict: give --width and --height together")
     if batch_size < 1:
         raise UserError(f"predict: --batch-size must be >= 1, got {batch_size}")
+    if any(is_url(i) for i in inputs):  # object storage: read local copies (same names)
+        tmp = tempfile.TemporaryDirectory(prefix="jdof-predict-")
+        inputs = tuple(localise(inputs, Path(tmp.name)))
     sequences = collect_inputs(inputs)
     if checkpoint.is_dir():  # an export folder: its own working size and runtime (CPU)
         from jdof_pipe.export.runtime import load_exported

@@ -109,7 +109,7 @@ def mask_lines(cache_root: Path, mask_entries: dict[str, str]) -> list[str]:
 @click.command("results")
 @manifest_option
 @cache_root_option
-def results(manifest_path: Path, cache_root: Path | None) -> None:
+def results(manifest_path: Path, cache_root: str | None) -> None:
     """Print the training loss terms (epoch means and the loss probe), the depth and flow tables of the
     manifest's evaluation entries and the report's path."""
     from jdof_pipe.evaluation.summary import DEPTH_REFERENCES

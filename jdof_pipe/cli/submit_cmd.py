@@ -27,7 +27,7 @@ from jdof_pipe.scheduler.sbatch import DEFAULT_SIGNAL_SECONDS
 @click.option("--signal-seconds", type=click.IntRange(min=1), default=DEFAULT_SIGNAL_SECONDS, show_default=True,
               help="Distributed stages get USR2 this long before the time limit, checkpoint and requeue.")
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable summary (after the scripts in a dry run).")
-def submit(stages: tuple[str, ...], manifest_path: Path, cache_root: Path | None, scheduler: str, dry_run: bool,
+def submit(stages: tuple[str, ...], manifest_path: Path, cache_root: str | None, scheduler: str, dry_run: bool,
            nodes: int | None, signal_seconds: int, as_json: bool) -> None:
     """Submit STAGE(s) (default: the manifest's stages) and the unfinished stages they need to SLURM.
 
@@ -56,7 +56,7 @@ def submit(stages: tuple[str, ...], manifest_path: Path, cache_root: Path | None
 @manifest_option
 @cache_root_option
 @click.option("--json", "as_json", is_flag=True, help="Machine-readable output.")
-def status(manifest_path: Path, cache_root: Path | None, as_json: bool) -> None:
+def status(manifest_path: Path, cache_root: str | None, as_json: bool) -> None:
     """Each stage's cache state (done / partial k of n / missing / stale) and, for stages submitted
     with `jdof-pipe submit`, the SLURM state of their last job's tasks (squeue, else scontrol)."""
     from jdof_pipe.resolve import resolve

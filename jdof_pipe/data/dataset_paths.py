@@ -14,6 +14,7 @@ from pathlib import Path
 
 from jdof_pipe.cache.entry import Entry
 from jdof_pipe.cache.lineage import recorded_input
+from jdof_pipe.data.remote_dataset import mirror_of
 from jdof_pipe.errors import UserError
 
 
@@ -31,7 +32,7 @@ def dataset_root(entry: Entry) -> Path:
     root = ((entry.meta() or {}).get("extra") or {}).get("root")
     if not root:
         raise UserError(f"{entry.meta_path}: the {entry.stage} entry records no dataset root")
-    return Path(root)
+    return mirror_of(str(root))  # a dataset in object storage is read from its local mirror
 
 
 def resolve_source(path: str, root: Path) -> Path:

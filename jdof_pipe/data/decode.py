@@ -4,7 +4,8 @@
 regular file named ``<key>.<field>``, each sample's five members contiguous and complete, the
 archive properly terminated (so a truncated file is an error, not a short epoch) and, when given,
 the sample count recorded by the shard stage. A sample is then one ``os.pread`` of the byte range
-spanning its members, sliced without copies and decoded by :func:`decode_sample`.
+spanning its members, sliced without copies and decoded by :func:`decode_sample`. A shard of a remote
+cache that the mirror does not hold is read from the store by URL (fsspec ranged reads), the same way.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import torch
 
 from jdof_pipe.data.shardfmt import FRAMES, IMAGE_FORMATS, decode_image, decode_K, decode_meta
 from jdof_pipe.errors import UserError
+from jdof_pipe.storage import filesystem, is_url, storage_error, store_errors
 
 BLOCK = 512
 FIELDS = ("prev", "cur", "next", "K", "meta")
@@ -54,14 +56,27 @@ def _field_of(ext: str, image_format: str) -> int | None:
     return None
 
 
-def _read_members(path: Path) -> tuple[list[tarfile.TarInfo], int]:
+def open_shard(path: str | Path) -> Any:
+    """A binary file object on a shard: a local file, or the object at a store URL."""
+    if is_url(str(path)):
+        fs, inner = filesystem(str(path))
+        try:
+            return fs.open(inner, "rb")
+        except FileNotFoundError:
+            raise UserError(f"{path}: shard not found on the store") from None
+        except store_errors() as exc:
+            raise storage_error(str(path), exc) from None
+    return open(path, "rb")
+
+
+def _read_members(path: str | Path) -> tuple[list[tarfile.TarInfo], int]:
     try:
-        with tarfile.open(path, "r:") as tf:
+        with open_shard(path) as f, tarfile.open(fileobj=f, mode="r:") as tf:
             members = tf.getmembers()
             end = tf.offset
     except (tarfile.TarError, EOFError, OSError) as e:
         raise UserError(f"{path}: not a readable tar shard: {e}") from None
-    with open(path, "rb") as f:
+    with open_shard(path) as f:
         f.seek(end)
         tail = f.read(BLOCK)
     if len(tail) < BLOCK or any(tail):
@@ -75,8 +90,8 @@ def _read_members(path: Path) -> tuple[list[tarfile.TarInfo], int]:
 
 def index_shard(path: str | Path, expected_count: int | None = None) -> ShardIndex:
     """Index one shard; raises :class:`UserError` naming the file (and member) if it is bad."""
-    path = Path(path)
-    if not path.is_file():
+    path = str(path) if is_url(str(path)) else Path(path)
+    if isinstance(path, Path) and not path.is_file():
         raise UserError(f"{path}: shard not found")
     members, _ = _read_members(path)
     keys: list[str] = []
@@ -115,16 +130,19 @@ def index_shard(path: str | Path, expected_count: int | None = None) -> ShardInd
 
 
 class ShardFiles:
-    """Read-only file descriptors for a list of shards, opened on first use, closed on exit."""
+    """Read-only file descriptors for a list of shards (file objects for store URLs), opened on first
+    use, closed on exit."""
 
     def __init__(self, paths: list[str]) -> None:
         self.paths = paths
-        self._fds: dict[int, int] = {}
+        self._fds: dict[int, Any] = {}
 
-    def fd(self, s: int) -> int:
+    def fd(self, s: int) -> Any:
+        """An ``int`` descriptor for a local shard, a file object for a store URL (:func:`pread`)."""
         if s not in self._fds:
             try:
-                self._fds[s] = os.open(self.paths[s], os.O_RDONLY)
+                self._fds[s] = open_shard(self.paths[s]) if is_url(self.paths[s]) else os.open(self.paths[s],
+                                                                                              os.O_RDONLY)
             except OSError as e:
                 raise UserError(f"{self.paths[s]}: cannot open shard: {e}") from None
         return self._fds[s]
@@ -134,14 +152,25 @@ class ShardFiles:
 
     def __exit__(self, *exc: object) -> None:
         for fd in self._fds.values():
-            os.close(fd)
+            if isinstance(fd, int):
+                os.close(fd)
+            else:
+                fd.close()
         self._fds.clear()
 
 
-def read_raw(fd: int, index: ShardIndex, i: int) -> bytes:
-    """The bytes of sample ``i`` (its members' headers and data) from an open file descriptor."""
+def pread(fd: Any, n: int, offset: int) -> bytes:
+    """``n`` bytes at ``offset`` of a :meth:`ShardFiles.fd` (a descriptor or a store file object)."""
+    if isinstance(fd, int):
+        return os.pread(fd, n, offset)
+    fd.seek(offset)
+    return fd.read(n)
+
+
+def read_raw(fd: Any, index: ShardIndex, i: int) -> bytes:
+    """The bytes of sample ``i`` (its members' headers and data) from an open :meth:`ShardFiles.fd`."""
     n = int(index.length[i])
-    data = os.pread(fd, n, int(index.start[i]))
+    data = pread(fd, n, int(index.start[i]))
     if len(data) != n:
         raise UserError(f"{index.path}: sample {index.keys[i]!r} is cut short (file changed?)")
     return data

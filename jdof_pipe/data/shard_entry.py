@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from typing import Any, Iterator
 
 import numpy as np
@@ -12,9 +11,10 @@ from jdof_pipe.cache.entry import Entry
 
 
 def shard_list(entry: Entry) -> list[dict[str, Any]]:
-    """``[{path (absolute), count, keys, part}]`` in part order, from ``shards.json``."""
+    """``[{path (absolute, or the store URL of a shard a remote cache's mirror does not hold), count,
+    keys, part}]`` in part order, from ``shards.json``."""
     rows = json.loads(entry.file("shards.json").read_text())
-    return [dict(r, path=str(entry.file(r["path"])), part=r["path"].split("/")[-1].split(".")[0]) for r in rows]
+    return [dict(r, path=entry.location(r["path"]), part=r["path"].split("/")[-1].split(".")[0]) for r in rows]
 
 
 def iter_part_frames(entry: Entry, part: str) -> Iterator[dict[str, Any]]:
@@ -37,7 +37,7 @@ def stored_size(entry: Entry) -> tuple[int, int]:
 def part_intrinsics(entry: Entry, part: str) -> dict[str, tuple[np.ndarray, dict[str, Any]]]:
     """``{key: (K, meta)}`` of one shard part: each sample's own ``K`` (3, 3) float32 at the stored
     size and its ``meta`` dict, read from its ``K.npy`` and ``meta.json`` members (no image is decoded)."""
-    from jdof_pipe.data.decode import FIELDS, ShardFiles, index_shard
+    from jdof_pipe.data.decode import FIELDS, ShardFiles, index_shard, pread
     from jdof_pipe.data.shardfmt import decode_K, decode_meta
 
     row = next(r for r in shard_list(entry) if r["part"] == part)
@@ -48,7 +48,7 @@ def part_intrinsics(entry: Entry, part: str) -> dict[str, tuple[np.ndarray, dict
             fields = []
             for name in ("K", "meta"):
                 offset, size = (int(v) for v in index.members[i, FIELDS.index(name)])
-                fields.append(os.pread(files.fd(0), size, int(index.start[i]) + offset))
+                fields.append(pread(files.fd(0), size, int(index.start[i]) + offset))
             where = f"{row['path']}: member {key}."
             out[key] = (decode_K(fields[0], where + "K.npy"), decode_meta(fields[1], where + "meta.json"))
     return out

@@ -11,6 +11,7 @@ import re
 from pathlib import Path
 from typing import Any, Mapping
 
+from jdof_pipe.storage import local_path
 from jdof_pipe.errors import UserError
 from jdof_pipe.stage import Param
 
@@ -59,14 +60,18 @@ class Checker:
             raise self.fail(keys, f"path does not exist: {p}")
         return p
 
-    def expand(self, value: str, keys: tuple[str, ...]) -> Path:
+    def expand_text(self, value: str, keys: tuple[str, ...]) -> str:
+        """``value`` with its ``${VAR}`` references replaced (an unset one is an error)."""
         def sub(m: re.Match[str]) -> str:
             var = m.group(1)
             if var not in os.environ:
                 raise self.fail(keys, f"environment variable ${{{var}}} is not set")
             return os.environ[var]
 
-        p = Path(_VAR.sub(sub, value)).expanduser()
+        return _VAR.sub(sub, value)
+
+    def expand(self, value: str, keys: tuple[str, ...]) -> Path:
+        p = Path(local_path(self.expand_text(value, keys))).expanduser()
         return p if p.is_absolute() else (self.path.parent / p).resolve()
 
 

@@ -15,10 +15,11 @@ from jdof_pipe.manifest.checker import Checker, check_param
 from jdof_pipe.manifest.model import DATASET_FORMATS, DatasetSpec, Manifest
 from jdof_pipe.manifest.yamlpos import load_yaml_with_lines
 from jdof_pipe.stage import Resources
+from jdof_pipe.storage import is_url, local_path, mirror_dir, normalise_url, open_mirror
 
 TOP_LEVEL: dict[str, tuple[tuple[type, ...], str]] = {
     "name": ((str,), "a string"),
-    "cache_root": ((str,), "a path"),
+    "cache_root": ((str,), "a path or an fsspec URL (s3://bucket/prefix)"),
     "seed": ((int,), "an integer"),
     "deterministic": ((bool,), "true or false"),
     "workers": ((int,), "an integer (local process-pool size)"),
@@ -56,6 +57,53 @@ def _stages(ck: Checker, raw: dict[str, Any], registry: Any) -> tuple[dict, dict
     return params_out, res_out
 
 
+def _datasets(ck: Checker, data: Mapping[str, Any]) -> dict[str, DatasetSpec]:
+    """``datasets:``: each a format and a root (a checked path, or an fsspec URL read via a mirror)."""
+    datasets: dict[str, DatasetSpec] = {}
+    for name, spec in ck.mapping(data.get("datasets"), ("datasets",)).items():
+        keys = ("datasets", str(name))
+        spec = ck.mapping(spec, keys)
+        ck.known(spec, ["format", "root"], keys)
+        fmt = spec.get("format")
+        if fmt not in DATASET_FORMATS:
+            raise ck.fail(keys + ("format",), f"expected one of {', '.join(DATASET_FORMATS)}, got {fmt!r}")
+        root = None
+        if fmt == "synth":
+            if "root" in spec:
+                raise ck.fail(keys + ("root",), "a synth dataset has no root (the synth stage builds it)")
+        elif "root" not in spec:
+            raise ck.fail(keys, f"missing key 'root' (a {fmt} dataset needs its folder)")
+        else:
+            ck.typed(spec["root"], (str,), keys + ("root",), "a path or an fsspec URL")
+            text = ck.expand_text(spec["root"], keys + ("root",))
+            if is_url(text):  # in object storage: the stages read a local mirror of it
+                url = normalise_url(text)
+                datasets[str(name)] = DatasetSpec(str(name), fmt, mirror_dir("datasets", url), url)
+                continue
+            root = ck.existing_path(spec["root"], keys + ("root",))
+        datasets[str(name)] = DatasetSpec(str(name), fmt, root)
+    return datasets
+
+
+def _cache_root(ck: Checker, data: Mapping[str, Any], cache_root: str | Path | None) -> tuple[Path, str | None]:
+    """``(local root, store URL or None)``: the flag, else ``$JDOF_CACHE``, else the manifest's
+    ``cache_root``, else ``./.jdof-cache``; a URL's local root is its mirror."""
+    if cache_root is None:
+        cache_root = os.environ.get("JDOF_CACHE") or None
+    if cache_root is not None:
+        text = str(cache_root)
+        if not is_url(text):
+            return Path(local_path(text)).expanduser().resolve(), None
+    elif "cache_root" in data:
+        text = ck.expand_text(data["cache_root"], ("cache_root",))
+        if not is_url(text):
+            return ck.expand(data["cache_root"], ("cache_root",)), None
+    else:
+        return Path(DEFAULT_CACHE_ROOT).resolve(), None
+    url = normalise_url(text)
+    return open_mirror(url), url  # entries are worked on in the mirror; jdof_pipe.cache.remote syncs them
+
+
 def load_manifest(path: str | Path, registry: Any, cache_root: str | Path | None = None,
                   sections: Mapping[str, SectionCheck] | None = None) -> Manifest:
     """Load, validate and resolve ``path``. ``cache_root`` (CLI flag) beats ``$JDOF_CACHE``, which
@@ -72,23 +120,7 @@ def load_manifest(path: str | Path, registry: Any, cache_root: str | Path | None
     if data.get("workers") is not None and data["workers"] < 1:
         raise ck.fail(("workers",), f"expected an integer >= 1 (local process-pool size), got {data['workers']!r}")
 
-    datasets: dict[str, DatasetSpec] = {}
-    for name, spec in ck.mapping(data.get("datasets"), ("datasets",)).items():
-        keys = ("datasets", str(name))
-        spec = ck.mapping(spec, keys)
-        ck.known(spec, ["format", "root"], keys)
-        fmt = spec.get("format")
-        if fmt not in DATASET_FORMATS:
-            raise ck.fail(keys + ("format",), f"expected one of {', '.join(DATASET_FORMATS)}, got {fmt!r}")
-        root = None
-        if fmt == "synth":
-            if "root" in spec:
-                raise ck.fail(keys + ("root",), "a synth dataset has no root (the synth stage builds it)")
-        elif "root" not in spec:
-            raise ck.fail(keys, f"missing key 'root' (a {fmt} dataset needs its folder)")
-        else:
-            root = ck.existing_path(spec["root"], keys + ("root",))
-        datasets[str(name)] = DatasetSpec(str(name), fmt, root)
+    datasets = _datasets(ck, data)
 
     splits = {
         str(n): ck.existing_path(p, ("splits", str(n)))
@@ -99,14 +131,7 @@ def load_manifest(path: str | Path, registry: Any, cache_root: str | Path | None
         if section in data:
             check(data[section], ck, registry)
 
-    if cache_root is None:
-        cache_root = os.environ.get("JDOF_CACHE") or None
-    if cache_root is not None:
-        root = Path(cache_root).expanduser().resolve()
-    elif "cache_root" in data:
-        root = ck.expand(data["cache_root"], ("cache_root",))
-    else:
-        root = Path(DEFAULT_CACHE_ROOT).resolve()
+    root, cache_url = _cache_root(ck, data, cache_root)
 
     deterministic = bool(data.get("deterministic", False)) or os.environ.get("JDOF_DETERMINISTIC") == "1"
     manifest = Manifest(
@@ -115,6 +140,7 @@ def load_manifest(path: str | Path, registry: Any, cache_root: str | Path | None
         seed=int(data.get("seed", 0)),
         deterministic=deterministic,
         cache_root=root,
+        cache_url=cache_url,
         workers=data.get("workers"),
         datasets=datasets,
         splits=splits,

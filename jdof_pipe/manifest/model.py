@@ -12,11 +12,19 @@ DATASET_FORMATS = ("synth", "kitti_raw", "kitti_flow2015", "kitti_depth", "kitti
 
 @dataclass(frozen=True)
 class DatasetSpec:
-    """One entry of ``datasets:``. ``root`` is absolute, or None for ``format: synth``."""
+    """One entry of ``datasets:``. ``root`` is absolute, or None for ``format: synth``. For a dataset
+    in object storage ``url`` is its ``root:`` URL and ``root`` the local mirror the stages read
+    (:func:`jdof_pipe.data.remote_dataset.local_root` fills it)."""
 
     name: str
     format: str
     root: Path | None
+    url: str | None = None
+
+    @property
+    def location(self) -> str | None:
+        """What the dataset's cache keys record: its URL, or its folder."""
+        return self.url or (str(self.root) if self.root else None)
 
 
 @dataclass
@@ -38,6 +46,7 @@ class Manifest:
     stage_params: dict[str, dict[str, Any]] = field(default_factory=dict)
     stage_resources: dict[str, dict[str, Any]] = field(default_factory=dict)
     lines: dict[tuple[str, ...], int] = field(default_factory=dict, repr=False)
+    cache_url: str | None = None  # a remote cache (cache_root is then its local mirror)
 
     @property
     def stages(self) -> list[str]:

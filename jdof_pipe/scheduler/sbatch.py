@@ -42,7 +42,7 @@ class JobSpec:
     key: str
     entry_dir: Path
     manifest: Path
-    cache_root: Path
+    cache_root: Path | str  # a remote cache: its URL (each node works on its own mirror)
     resources: Resources
     plan: TaskPlan
     python: str

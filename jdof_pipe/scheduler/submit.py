@@ -93,7 +93,8 @@ def job_spec(node: Node, plan: TaskPlan, manifest: Manifest, opts: SubmitOptions
     resources = node.resources
     if estimated_time and not manifest.stage_resources.get(node.name, {}).get("time"):
         resources = dataclasses.replace(resources, time=estimated_time)
-    return JobSpec(node.name, node.key, node.entry.path, manifest.path.resolve(), manifest.cache_root.resolve(),
+    return JobSpec(node.name, node.key, node.entry.path, manifest.path.resolve(),
+                   manifest.cache_url or manifest.cache_root.resolve(),
                    resources, plan, opts.python or sys.executable, (opts.workdir or Path.cwd()).resolve(),
                    nodes=nodes, signal_seconds=opts.signal_seconds)
 

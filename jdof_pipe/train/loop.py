@@ -87,6 +87,9 @@ class _Run:
         seed_all(self.seed)  # the same initial weights on every rank
         self.nets = place(JointNets(cfg.models), env)
         self.optims, self.scheds = build_optimizers(self.nets, cfg)
+        remote = self.ctx.entry.remote
+        if remote is not None and not (self.work / WORK_NAME).is_file():  # requeued on another machine
+            remote.fetch_file(self.ctx.entry, f"work/{WORK_NAME}")
         payload = load_work(self.work)
         if payload is None:
             _init_weights(self.ctx, self.nets)
@@ -125,6 +128,8 @@ class _Run:
             self.log.sync()
             state.metrics_rows = self.log.rows
             save_work(self.work, train_payload(self.nets, self.optims, self.scheds, state, rng, self.cfg, self.ema))
+            if self.ctx.entry.remote is not None:  # a remote cache: the resume point survives this machine
+                self.ctx.entry.remote.push_file(self.ctx.entry, f"work/{WORK_NAME}")
         barrier(self.env)
 
     def stop_if_preempted(self, save: bool = True) -> None:
@@ -195,4 +200,6 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
 def cleanup_work(ctx: Context) -> None:
     """After the entry is complete: drop the resume checkpoint (the outputs hold the final state)."""
     (work_dir(ctx) / WORK_NAME).unlink(missing_ok=True)
+    if ctx.entry.remote is not None:
+        ctx.entry.remote.remove_file(ctx.entry, f"work/{WORK_NAME}")
     preempt.clear_marker(work_dir(ctx), True)
