@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -52,3 +53,21 @@ def cli_env() -> dict[str, str]:
     """A CLI subprocess's environment: this checkout importable, deterministic, one thread."""
     path = os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH", "")) if p)
     return {**os.environ, "PYTHONPATH": path, "JDOF_DETERMINISTIC": "1", "OMP_NUM_THREADS": "1"}
+
+
+def worker_pid(launcher: int, rank: int, timeout: float = 30.0) -> int:
+    """The pid of torchrun's worker ``rank``: a child of the launcher whose environment has ``RANK=rank``."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        for proc in Path("/proc").iterdir():
+            if not proc.name.isdigit():
+                continue
+            try:
+                ppid = int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
+                env = (proc / "environ").read_bytes().split(b"\0") if ppid == launcher else []
+            except (OSError, IndexError, ValueError):  # gone meanwhile, or not ours to read
+                continue
+            if f"RANK={rank}".encode() in env:
+                return int(proc.name)
+        time.sleep(0.05)
+    raise AssertionError(f"no torchrun worker with RANK={rank} under pid {launcher}")

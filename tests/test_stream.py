@@ -126,8 +126,8 @@ def test_resume_yields_exactly_the_rest_in_order(tmp_path: Path) -> None:
     assert head + rest == full
     again.set_epoch(2)
     assert [s["key"] for s in again] != full
-    with pytest.raises(UserError, match="cannot resume: saved world_size"):
-        TripletStream(paths, counts, seed=5).load_state_dict(state)
+    with pytest.raises(UserError, match="cannot resume: saved seed"):
+        TripletStream(paths, counts, seed=6, rank=1, world_size=2).load_state_dict(state)
 
 
 def test_dataloader_with_two_workers_follows_rank_order_and_resumes(tmp_path: Path) -> None:

@@ -30,7 +30,7 @@ from jdof_pipe.train.metrics_log import LOSS_TERMS, read_metrics
 from jdof_pipe.train.preempt import EXIT_CODE, MARKER
 from tests.slurm_fakes import distributed_spec, write_exe
 from tests.slurm_fakes import SCONTROL, SRUN
-from tests.helpers import REG, cli_env
+from tests.helpers import REG, cli_env, worker_pid
 from tests.helpers import STAGE_NETS as TINY
 
 UPSTREAM = {
@@ -119,24 +119,6 @@ def wait_for_a_step(entry: Entry, p: subprocess.Popen, timeout: float = 60.0) ->
             p.kill()
             pytest.fail("timed out waiting for a logged step")
         time.sleep(0.002)
-
-
-def worker_pid(launcher: int, rank: int, timeout: float = 30.0) -> int:
-    """The pid of torchrun's worker ``rank``: a child of the launcher whose environment has ``RANK=rank``."""
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        for proc in Path("/proc").iterdir():
-            if not proc.name.isdigit():
-                continue
-            try:
-                ppid = int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
-                env = (proc / "environ").read_bytes().split(b"\0") if ppid == launcher else []
-            except (OSError, IndexError, ValueError):  # gone meanwhile, or not ours to read
-                continue
-            if f"RANK={rank}".encode() in env:
-                return int(proc.name)
-        time.sleep(0.05)
-    raise AssertionError(f"no torchrun worker with RANK={rank} under pid {launcher}")
 
 
 def preempted_line(out: str, entry: Entry) -> tuple[int, int]:

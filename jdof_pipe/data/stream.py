@@ -146,7 +146,8 @@ class TripletStream(IterableDataset):
     Resume: save ``state_dict(consumed=n)`` (n = samples of this epoch the trainer has consumed on
     this rank, e.g. ``batch["pos"][-1] + 1``; in-process iteration counts by itself) and restore
     it with ``load_state_dict``: the next iteration yields exactly the rest of that epoch. Under
-    ``pad`` and ``drop_last`` every rank consumes the same count, so rank 0's state fits all ranks.
+    ``pad`` and ``drop_last`` every rank consumes the same count, so rank 0's state fits all ranks,
+    and a state saved on one world size resumes on another (``load_state_dict``).
     """
 
     def __init__(
@@ -177,11 +178,14 @@ class TripletStream(IterableDataset):
 
     def set_epoch(self, epoch: int) -> None:
         """Start epoch ``epoch`` from its beginning."""
-        self.epoch, self.start, self.consumed = int(epoch), 0, 0
+        self.epoch, self.start, self.consumed, self.offset = int(epoch), 0, 0, 0
 
     def rank_list(self) -> tuple[np.ndarray, np.ndarray]:
-        """This rank's samples and padded flags for the current epoch."""
-        order = epoch_order(len(self.table), self.seed, self.epoch, self.shuffle)
+        """This rank's samples and padded flags for the current epoch: its share of the epoch's
+        global order from position ``offset`` on (0 but after a resume on another world size)."""
+        order = epoch_order(len(self.table), self.seed, self.epoch, self.shuffle)[self.offset:]
+        if len(order) == 0 or (self.policy == "drop_last" and len(order) < self.world_size):
+            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool)
         return rank_samples(order, self.rank, self.world_size, self.policy)
 
     def __len__(self) -> int:
@@ -201,22 +205,40 @@ class TripletStream(IterableDataset):
             yield s
 
     def state_dict(self, consumed: int | None = None) -> dict[str, Any]:
-        """Where this rank stands: epoch and samples consumed (default: counted in-process)."""
+        """Where this rank stands: epoch, samples consumed of its list (default: counted in-process)
+        and the global position its list starts at (``offset``)."""
         if consumed is None:
             consumed = max(self.start, self.consumed)
-        return {"epoch": self.epoch, "consumed": int(consumed), "seed": self.seed,
+        return {"epoch": self.epoch, "consumed": int(consumed), "offset": self.offset, "seed": self.seed,
                 "num_samples": len(self.table), "world_size": self.world_size, "rank": self.rank,
                 "policy": self.policy, "shuffle": self.shuffle}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
-        """Resume: the next iteration yields the rest of ``state``'s epoch, in the same order."""
-        for k in ("seed", "num_samples", "world_size", "policy", "shuffle"):
+        """Resume: the next iteration yields the rest of ``state``'s epoch, in the same global order.
+
+        Elastic: saved by ``N`` ranks and loaded on ``M``, the ranks had consumed the first
+        ``offset + consumed * N`` positions of the epoch's global order (round-robin dealing, equal
+        counts under ``pad`` and ``drop_last``); the remaining positions are dealt afresh to the
+        ``M`` ranks, so each remaining sample comes exactly once (``pad`` may repeat a few, flagged
+        ``padded``) and one rank reads them in the order an uninterrupted one-rank run would."""
+        for k in ("seed", "num_samples", "policy", "shuffle"):
             mine = self.state_dict()[k]
             if state.get(k) != mine:
                 raise UserError(f"cannot resume: saved {k}={state.get(k)!r}, this stream has {mine!r}")
         self.epoch, self.consumed = int(state["epoch"]), 0
-        self.start = int(state["consumed"])
+        saved_world, offset = int(state["world_size"]), int(state.get("offset", 0))
+        if saved_world == self.world_size:
+            self.offset, self.start = offset, int(state["consumed"])
+        elif self.policy == "uneven":
+            raise UserError(f"cannot resume an 'uneven' stream saved by {saved_world} ranks on {self.world_size}")
+        else:
+            self.offset, self.start = min(len(self.table), offset + int(state["consumed"]) * saved_world), 0
         worker_positions(len(self), self.start, 0, 1)  # validates start
+
+    def global_consumed(self, consumed: int) -> int:
+        """Positions of the epoch's global order all ranks have consumed, ``consumed`` samples into
+        each rank's list (capped at the epoch's sample count)."""
+        return min(len(self.table), self.offset + consumed * self.world_size)
 
 
 def npz_lookup(paths: Iterable[str | Path]) -> dict[str, tuple[str, str]]:

@@ -42,7 +42,7 @@ class Batch:
 
 def collate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Stack a list of reader samples: frames ``(B, 3, H, W)`` uint8, ``K`` ``(B, 3, 3)``,
-    ``labels`` / ``labels_t1`` ``(B, H, W)`` uint8 when present, ``pos`` ``(B,)`` long, ``key`` list."""
+    ``labels`` / ``labels_t1`` ``(B, H, W)`` uint8 when present, ``pos`` ``(B,)`` long, ``padded`` ``(B,)`` bool, ``key`` list."""
     out: dict[str, Any] = {f: torch.stack([s[f] for s in samples]) for f in FRAMES}
     out["K"] = torch.stack([torch.as_tensor(s["K"], dtype=torch.float32) for s in samples])
     for name in ("labels", "labels_t1"):
@@ -51,6 +51,7 @@ def collate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:
     if "flow" in samples[0]:
         out["flow"] = torch.stack([s["flow"] for s in samples])  # (B, H, W, 2) float16
     out["pos"] = torch.tensor([int(s["pos"]) for s in samples], dtype=torch.long)
+    out["padded"] = torch.tensor([bool(s.get("padded", False)) for s in samples], dtype=torch.bool)
     out["key"] = [s["key"] for s in samples]
     return out
 

@@ -41,6 +41,7 @@ class TrainConfig:
     checkpoint_every: int
     max_steps_per_epoch: int | None
     num_workers: int
+    sample_log: bool
     device: str
     amp: bool
     seed_offset: int

@@ -15,6 +15,7 @@ from jdof_pipe.train.ema import WeightAverage
 from jdof_pipe.train.metrics_log import MetricsLog
 from jdof_pipe.train.nets import TrainNets
 from jdof_pipe.train.optim import learning_rates
+from jdof_pipe.train.sample_log import SampleLog
 from jdof_pipe.train.state import TrainState
 from jdof_pipe.train.step import train_step
 
@@ -28,7 +29,8 @@ class Trainer:
     """What every step needs. ``checkpoint()`` saves a work checkpoint at the current state (a
     collective under DDP: every rank calls it at the same step); ``stop_if_preempted()``, called
     by every rank after each step but an epoch's last, checkpoints and raises ``Preempted`` when any
-    rank got the preemption signal. ``ema``: the weight average updated after every step."""
+    rank got the preemption signal. ``ema``: the weight average updated after every step;
+    ``samples``: the sample log (train param ``sample_log``)."""
 
     cfg: TrainConfig
     env: DistEnv
@@ -39,6 +41,7 @@ class Trainer:
     checkpoint: Callable[[], None]
     stop_if_preempted: Callable[[], None] = _never_preempted
     ema: WeightAverage | None = None
+    samples: SampleLog | None = None
 
 
 def run_epoch(tr: Trainer, batches: Iterable[dict], total_steps: int, num_samples: int) -> list[dict]:
@@ -66,6 +69,8 @@ def run_epoch(tr: Trainer, batches: Iterable[dict], total_steps: int, num_sample
             t2 = time.perf_counter()
             st.step += 1
             st.consumed = min(num_samples, (k + 1) * cfg.batch_size)
+            if tr.samples is not None:
+                tr.samples.record(st.epoch, st.step, raw["key"], raw["padded"].tolist())
             wait, total = t1 - t0, t2 - t0
             terms.update(samples_per_s=batch.size * env.world_size / max(total, 1e-9),
                          data_wait=wait / max(total, 1e-9))

@@ -11,6 +11,8 @@ run with ``init_checkpoint`` starts from that file's network weights (:mod:`.ini
 
 from __future__ import annotations
 
+import sys
+
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +31,7 @@ from jdof_pipe.train.metrics_log import MetricsLog
 from jdof_pipe.train.optim import build_optimizers, step_schedulers
 from jdof_pipe.train.outputs import write_outputs
 from jdof_pipe.train.probe import probe_batches, probe_terms
+from jdof_pipe.train.sample_log import SampleLog
 from jdof_pipe.train.reader import make_loader, make_stream, steps_in_epoch
 from jdof_pipe.train.flow_target import FlowTarget
 from jdof_pipe.train.refresh import open_segment, refresh_masks
@@ -115,10 +118,15 @@ class _Run:
 
     def _resume(self, payload: dict[str, Any]) -> None:
         self.state = restore(payload, self.nets, self.optims, self.scheds, self.work / WORK_NAME, self.ema)
-        if len(payload["rng"]) != self.env.world_size:
-            raise UserError(f"{self.work / WORK_NAME}: saved by {len(payload['rng'])} ranks, this run has "
-                            f"{self.env.world_size}; resume with the same number of processes")
-        restore_rng(payload["rng"][self.env.rank])
+        saved = len(payload["rng"])
+        if saved != self.env.world_size and self.env.is_main:  # elastic: the reader deals the rest afresh
+            print(f"train: resuming a checkpoint of {saved} rank(s) on {self.env.world_size}: the rest of "
+                  f"epoch {self.state.epoch} is dealt to {self.env.world_size} rank(s) in the same global order",
+                  file=sys.stderr, flush=True)
+        if self.env.rank < saved:
+            restore_rng(payload["rng"][self.env.rank])
+        else:  # a rank the checkpoint did not have: its own stream, as at a fresh start
+            seed_all(self.seed + 1000003 * self.env.rank + self.state.step)
 
     def checkpoint(self) -> None:
         state = self.state
@@ -157,8 +165,9 @@ class _Run:
 
     def epochs(self) -> None:
         cfg, state = self.cfg, self.state
+        samples = SampleLog(self.work / "samples.csv", self.env, state.step) if cfg.sample_log else None
         trainer = Trainer(cfg, self.env, self.tnets, self.optims, state, self.log, self.checkpoint,
-                          self.stop_if_preempted, self.ema)
+                          self.stop_if_preempted, self.ema, samples)
         try:
             for epoch in range(state.epoch, cfg.epochs):
                 self.stop_if_preempted(save=state.consumed == 0)  # mid-epoch: just resumed from that checkpoint
@@ -167,6 +176,7 @@ class _Run:
                 state.mask_history[str(epoch)] = state.mask_key or "-"
                 self.stream = make_stream(self.shards, self.seed, epoch, cfg.batch_size, self.env, self.segment,
                                           state.reader, self.cached_flow)
+                state.consumed = self.stream.start  # 0 after an elastic resume: the rest was dealt afresh
                 loader = make_loader(self.stream, cfg.batch_size, cfg.num_workers, self.env)
                 run_epoch(trainer, loader, steps_in_epoch(self.stream, cfg.batch_size, cfg.max_steps_per_epoch),
                           len(self.stream))

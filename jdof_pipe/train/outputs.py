@@ -53,6 +53,8 @@ def write_outputs(writer: PartWriter, payload: dict[str, Any], nets: JointNets, 
     save_checkpoint(writer.path("checkpoint.pt"), "train", payload)
     save_flownet(writer.path("flownet.pt"), nets.flow, cfg.models, info={"steps": state.step, "method": cfg.method})
     shutil.copyfile(work / "metrics.csv", writer.path("metrics.csv"))
+    if cfg.sample_log:
+        shutil.copyfile(work / "samples.csv", writer.path("samples.csv"))
     rows = read_metrics(work / "metrics.csv")
     terms = [t for t in LOSS_TERMS if any(r[t] != 0.0 for r in rows)] or list(LOSS_TERMS)
     draw_curves(rows, writer.path("curves.png"), terms)

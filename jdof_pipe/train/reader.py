@@ -64,7 +64,12 @@ def make_loader(stream: TripletStream, batch_size: int, num_workers: int, env: D
 
 
 def steps_in_epoch(stream: TripletStream, batch_size: int, max_steps: int | None) -> int:
-    """Optimiser steps of a whole epoch of ``stream`` (capped by ``max_steps``)."""
+    """Optimiser steps of a whole epoch of ``stream`` (capped by ``max_steps``). After an elastic
+    resume (the stream's list starts at global position ``offset``) the cap counts the epoch's
+    global samples at this world size: ``max_steps * batch_size * world_size`` minus those done."""
     n = -(-len(stream) // batch_size)
-    return n if max_steps is None else min(n, max_steps)
+    if max_steps is None:
+        return n
+    per_step = batch_size * stream.world_size
+    return min(n, -(-max(0, max_steps * per_step - stream.offset) // per_step))
 
