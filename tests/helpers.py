@@ -38,6 +38,11 @@ UPSTREAM: dict[str, Any] = {
     "flow": {"params": {"batch_size": 4}},
     "segment": {"params": {"min_area": 0}},
 }
+#: a longer world for preemption and resume: 12 triplets in 4 shards (6 steps of 2 ranks at batch 1)
+UPSTREAM_12: dict[str, Any] = {
+    **UPSTREAM,
+    "synth": {"params": {**UPSTREAM["synth"]["params"], "frames_per_drive": 14}},
+}
 
 
 def nets(kind: str = "tiny") -> dict[str, Any]:

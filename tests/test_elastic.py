@@ -24,7 +24,7 @@ from jdof_pipe.manifest import load_manifest
 from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
 from jdof_pipe.train.sample_log import read_samples
-from tests.helpers import REG, STAGE_NETS, cli_env, quiet, worker_pid
+from tests.helpers import REG, STAGE_NETS, UPSTREAM_12 as UPSTREAM, cli_env, quiet, worker_pid
 
 
 def _shards(tmp: Path, counts: list[int]) -> list[str]:
@@ -66,13 +66,6 @@ def test_stream_resumed_on_another_world_size_yields_the_rest_once_in_global_ord
 
 
 # ------------------------------------------------------------------------------------ train level
-UPSTREAM = {
-    "synth": {"params": {"width": 96, "height": 32, "drives": 2, "frames_per_drive": 14, "flow2015_pairs": 0,
-                         "cityscapes_sequences": 0, "test_drives": 1}},
-    "shard": {"params": {"width": 96, "height": 32, "samples_per_shard": 3}},  # 12 triplets in 4 shards
-    "flow": {"params": {"batch_size": 4}},
-    "segment": {"params": {"min_area": 0}},
-}
 TRAIN = {"epochs": 2, "batch_size": 1, "refresh_every": 0, "checkpoint_every": 0, "num_workers": 0,
          "device": "cpu", "models": STAGE_NETS, "sample_log": True}
 TORCHRUN = (sys.executable, "-m", "torch.distributed.run", "--standalone", "--nnodes", "1", "--nproc_per_node", "2")

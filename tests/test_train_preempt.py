@@ -30,16 +30,9 @@ from jdof_pipe.train.metrics_log import LOSS_TERMS, read_metrics
 from jdof_pipe.train.preempt import EXIT_CODE, MARKER
 from tests.slurm_fakes import distributed_spec, write_exe
 from tests.slurm_fakes import SCONTROL, SRUN
-from tests.helpers import REG, cli_env, worker_pid
+from tests.helpers import REG, UPSTREAM_12 as UPSTREAM, cli_env, worker_pid
 from tests.helpers import STAGE_NETS as TINY
 
-UPSTREAM = {
-    "synth": {"params": {"width": 96, "height": 32, "drives": 2, "frames_per_drive": 14, "flow2015_pairs": 0,
-                         "cityscapes_sequences": 0, "test_drives": 1}},
-    "shard": {"params": {"width": 96, "height": 32, "samples_per_shard": 3}},  # 12 triplets in 4 shards
-    "flow": {"params": {"batch_size": 4}},
-    "segment": {"params": {"min_area": 0}},
-}
 # checkpoint_every 0: the only mid-epoch checkpoint a run can write is the preemption's. One process:
 # 2 epochs of 6 steps, masks refreshed before epoch 1; torchrun (2 ranks x 6 samples): 1 epoch of 6 steps.
 TRAIN = {"epochs": 2, "batch_size": 1, "max_steps_per_epoch": 6, "refresh_every": 1, "checkpoint_every": 0,
