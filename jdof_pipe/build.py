@@ -107,6 +107,14 @@ def _ctx_fields(ctx: Context) -> tuple:
 _TRACKER_QUIET = "ignore:resource_tracker:UserWarning"
 
 
+def _ignore_sigint() -> None:
+    """Pool workers leave Ctrl-C to the main process, which stops them (:func:`_stop_pool_workers`):
+    a worker that raised KeyboardInterrupt itself would print its traceback below the one line."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _stop_pool_workers(pool: ProcessPoolExecutor) -> None:
     """On an interrupt, end the pool's workers now instead of waiting for their parts (a killed part
     leaves only its temp folder, which the next run discards)."""
@@ -130,7 +138,8 @@ def build_parts(ctx: Context, parts: list[str], workers: int, pooled: bool) -> d
             # semaphores itself and would say so on stderr, below the one "interrupted" line.
             if _TRACKER_QUIET not in sys.warnoptions:
                 sys.warnoptions.append(_TRACKER_QUIET)
-            with ProcessPoolExecutor(max_workers=min(workers, len(parts)), mp_context=mp_ctx) as pool:
+            with ProcessPoolExecutor(max_workers=min(workers, len(parts)), mp_context=mp_ctx,
+                                     initializer=_ignore_sigint) as pool:
                 futures = [pool.submit(_pool_job, ctx.stage.name, _ctx_fields(ctx), p) for p in parts]
                 try:
                     for fut in as_completed(futures):

@@ -3,7 +3,8 @@
 The trainer's ``metrics.csv`` and ``summary.json`` carry wall-clock throughput (``samples_per_s``,
 ``data_wait``) that differs between any two runs; for those two files the digest is taken over the
 content with the timing fields removed, so everything else (losses, learning rates) must still be
-bit-identical. Its ``checkpoint.pt`` is compared by content without the saved RNG states (``rng``):
+bit-identical. TensorBoard event files (``tb/``) are compared by their scalars (timing ones left out)
+and images, by tag and step. Its ``checkpoint.pt`` is compared by content without the saved RNG states (``rng``):
 weights, optimiser and scheduler states and the run state must be bit-identical (the issue's
 criterion for train: "weights equal in deterministic mode"); :func:`raw_differences` still reports
 when the file's bytes differ.
@@ -78,7 +79,28 @@ def comparable(entry: Any) -> dict[str, str]:
                 out[rel] = "norm:" + hashlib.sha256(_normalised(entry.file(rel))).hexdigest()
         if "checkpoint.pt" in out:
             out["checkpoint.pt"] = "norm:" + _checkpoint_digest(entry.file("checkpoint.pt"))
+    events = [rel for rel in out if rel.startswith("tb/")]
+    if events:  # file names hold time, host and pid, each event its wall time: compare what they say
+        for rel in events:
+            del out[rel]
+        out["tb/"] = "norm:" + events_digest(entry.file("tb"))
     return out
+
+
+def events_digest(folder: Path) -> str:
+    """sha256 over a TensorBoard folder's scalars (but the timing ones) and images, by tag and step."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(folder), size_guidance={"scalars": 0, "images": 0})
+    acc.Reload()
+    h = hashlib.sha256()
+    tags = acc.Tags()
+    for tag in sorted(t for t in tags["scalars"] if t.rsplit("/", 1)[-1] not in TIMING_FIELDS):
+        h.update(json.dumps([tag, [[e.step, e.value] for e in acc.Scalars(tag)]]).encode())
+    for tag in sorted(tags["images"]):
+        for e in acc.Images(tag):
+            h.update(f"{tag}:{e.step}:".encode() + e.encoded_image_string)
+    return h.hexdigest()
 
 
 def raw_differences(a: Any, b: Any) -> list[str]:

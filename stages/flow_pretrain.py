@@ -14,6 +14,7 @@ Outputs:   ``flownet.pt``   a ``kind: flownet`` checkpoint (``jdof_pipe.checkpoi
                             the ``flow`` stage reads with ``source: checkpoint``
            ``metrics.csv``  one row per optimiser step (``jdof_pipe.flow.objectives.metrics``)
            ``summary.json`` steps, samples, per-epoch mean loss terms, the final mean flow
+           ``tb/``          TensorBoard events of the loss terms (when tensorboard imports)
 Parts:     one (``pretrain``). Under torchrun every rank trains its share of the samples (DDP,
            gloo on CPU / nccl on GPU) and rank 0 commits the files.
 Seeding:   the seed is the manifest seed + ``seed_offset``; it fixes the FlowNet's initial weights
@@ -26,12 +27,16 @@ import csv
 import io
 import json
 import math
+import shutil
+import tempfile
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping
 
 from jdof_pipe.errors import UserError
 from jdof_pipe.flow.objectives import OBJECTIVES, TERMS, metrics
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
+from jdof_pipe.train.tensorboard_log import TensorBoardLog, wanted
 
 if TYPE_CHECKING:  # pragma: no cover
     from jdof_pipe.models import ModelConfig
@@ -53,6 +58,8 @@ PARAMS = {
     "seed_offset": Param(0, int, "added to the manifest seed (initial weights and sample order)", minimum=0),
     "device": Param("auto", str, "cpu, cuda, cuda:N or auto (cuda when available)", keyed=False),
     "workers": Param(0, int, "DataLoader worker processes", minimum=0, keyed=False),
+    "tensorboard": Param("auto", str, "TensorBoard events of the loss terms in tb/ (auto: when the tensorboard "
+                         "package imports)", choices=("auto", "on", "off"), keyed=False),
 }
 PART = "pretrain"
 
@@ -121,9 +128,14 @@ def _train(ctx: Context, w: PartWriter, device: Any) -> None:
     world = dist.get_world_size() if dist.is_initialized() else 1
     total = config.epochs * math.ceil(math.ceil(sum(counts) / world) / p["batch_size"])  # pad policy
     total = min(total, config.max_steps or total)
+    events = tempfile.TemporaryDirectory(prefix="jdof-tb-")
+    main = not dist.is_initialized() or dist.get_rank() == 0
+    tb = TensorBoardLog(Path(events.name)) if main and wanted(p["tensorboard"], "stages.flow-pretrain.params") else None
     with progress(total, "flow-pretrain", "step", leave=False) as bar:
         def log(row: dict[str, Any]) -> None:
             bar.update(1)
+            if tb is not None:
+                tb.scalars(row, bar.n, prefix="flow-pretrain/")
             extra = {"epe": f"{row['epe']:.3f}"} if "epe" in row else {"occ": f"{row['occluded']:.2f}"}
             bar.set_postfix(loss=f"{row['loss']:.4f}", **extra, refresh=False)
 
@@ -139,6 +151,11 @@ def _train(ctx: Context, w: PartWriter, device: Any) -> None:
         info["flow_key"] = ctx.inputs["flow"].key
     save_flownet(w.path("flownet.pt"), net, cfg, info=info)
     w.path("metrics.csv").write_text(_csv(history, config.objective))
+    if tb is not None:  # the events beside metrics.csv: <entry>/tb/
+        tb.close()
+        for f in sorted(Path(events.name).iterdir()):
+            shutil.copyfile(f, w.path(f"tb/{f.name}"))
+    events.cleanup()
     w.path("summary.json").write_text(json.dumps(_summary(history, info, device.type), indent=1) + "\n")
 
 

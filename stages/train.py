@@ -95,6 +95,9 @@ PARAMS = {
     "max_steps_per_epoch": Param(None, (int, type(None)), "cap on steps per epoch (null = whole epoch)",
                                  minimum=1),
     "num_workers": Param(2, int, "DataLoader worker processes per rank", minimum=0, keyed=False),
+    "tensorboard": Param("auto", str, "TensorBoard events under the entry (tb/): loss terms, learning rates, the "
+                         "probe, and depth/flow/mask images at each refresh; auto = when the tensorboard package "
+                         "imports (pip install 'jdof-pipe[tensorboard]')", choices=("auto", "on", "off"), keyed=False),
     "sample_log": Param(False, bool, "write samples.csv: the key of every sample each step trained on, per rank "
                         "(an audit of the data order, e.g. across an elastic resume)", keyed=False),
     "device": Param("auto", str, "auto (cuda when available), cpu or cuda", choices=("auto", "cpu", "cuda"),

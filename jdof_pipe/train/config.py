@@ -42,6 +42,7 @@ class TrainConfig:
     max_steps_per_epoch: int | None
     num_workers: int
     sample_log: bool
+    tensorboard: str
     device: str
     amp: bool
     seed_offset: int

@@ -11,6 +11,7 @@ run with ``init_checkpoint`` starts from that file's network weights (:mod:`.ini
 
 from __future__ import annotations
 
+import shutil
 import sys
 
 from pathlib import Path
@@ -32,6 +33,7 @@ from jdof_pipe.train.optim import build_optimizers, step_schedulers
 from jdof_pipe.train.outputs import write_outputs
 from jdof_pipe.train.probe import probe_batches, probe_terms
 from jdof_pipe.train.sample_log import SampleLog
+from jdof_pipe.train.tensorboard_log import log_refresh_images, wanted
 from jdof_pipe.train.reader import make_loader, make_stream, steps_in_epoch
 from jdof_pipe.train.flow_target import FlowTarget
 from jdof_pipe.train.refresh import open_segment, refresh_masks
@@ -80,6 +82,7 @@ class _Run:
         self.masks_in = ctx.inputs.get("masks") if cfg.uses_masks else None
         self.target = FlowTarget.of(cfg, self.masks_in)
         self.stream: Any = None
+        self.log: MetricsLog | None = None
 
     def setup(self) -> None:
         cfg, env = self.cfg, self.env
@@ -103,7 +106,8 @@ class _Run:
         else:
             self._resume(payload)
         self.tnets = wrap(self.nets, env)
-        self.log = (MetricsLog(self.work / "metrics.csv", keep=self.state.metrics_rows, tensorboard=self.work / "tb")
+        events = self.work / "tb" if wanted(cfg.tensorboard, "stages.train.params") else None
+        self.log = (MetricsLog(self.work / "metrics.csv", keep=self.state.metrics_rows, tensorboard=events)
                     if env.is_main else None)
         self.segment = None
         if self.masks_in is not None:
@@ -114,6 +118,8 @@ class _Run:
                       if env.is_main else [])
         if payload is None and self.probe:
             self.state.probe_initial = probe_terms(self.nets, self.probe, cfg, env)  # before the first step
+            if self.log is not None and self.log.tb is not None:
+                self.log.tb.scalars(self.state.probe_initial, 0, prefix="probe/")
         self.handed_on = self.ema.nets if self.ema is not None else self.nets  # refreshes, probe, outputs
 
     def _resume(self, payload: dict[str, Any]) -> None:
@@ -158,6 +164,9 @@ class _Run:
                                            mode=self.cfg.refresh_mode, nets=self.handed_on)
         self.state.mask_key, self.state.refreshed_for = self.segment.key, epoch
         self.cached_flow = self.target.after_refresh(self.cached_flow, flow)
+        if self.log is not None and self.log.tb is not None and self.probe:
+            log_refresh_images(self.log.tb, self.handed_on, self.probe[0], self.segment, self.cfg, self.env,
+                               self.state.step)
         for pair in (["flow", flow.key], ["segment", self.segment.key]):
             if pair not in self.state.produces:
                 self.state.produces.append(pair)
@@ -185,7 +194,7 @@ class _Run:
                 self.checkpoint()
         finally:
             if self.log is not None:
-                self.log.close()
+                self.log.sync()
 
     def finish(self, writer: PartWriter) -> dict[str, Any] | None:
         if not self.env.is_main:
@@ -195,6 +204,10 @@ class _Run:
                   "mask_entry": self.masks_in.key if self.masks_in is not None else None,
                   "initial": self.state.probe_initial,
                   "final": probe_terms(self.handed_on, self.probe, self.cfg, self.env)} if self.probe else None
+        if probed is not None and self.log is not None and self.log.tb is not None:
+            self.log.tb.scalars(probed["final"], self.state.step, prefix="probe/")
+        if self.log is not None:
+            self.log.close()  # the events are complete before write_outputs copies them
         payload = final_payload(train_payload(self.nets, self.optims, self.scheds, self.state, rng, self.cfg, self.ema))
         return write_outputs(writer, payload, self.handed_on, self.state, self.cfg, self.work, probed)
 
@@ -203,13 +216,18 @@ def _train(ctx: Context, writer: PartWriter, cfg: TrainConfig, env: DistEnv,
            flag: preempt.PreemptFlag) -> dict[str, Any] | None:
     run = _Run(ctx, cfg, env, flag)
     run.setup()
-    run.epochs()
-    return run.finish(writer)
+    try:
+        run.epochs()
+        return run.finish(writer)
+    finally:
+        if run.log is not None:
+            run.log.close()
 
 
 def cleanup_work(ctx: Context) -> None:
     """After the entry is complete: drop the resume checkpoint (the outputs hold the final state)."""
     (work_dir(ctx) / WORK_NAME).unlink(missing_ok=True)
+    shutil.rmtree(work_dir(ctx) / "tb", ignore_errors=True)  # the entry's tb/ holds the events now
     if ctx.entry.remote is not None:
         ctx.entry.remote.remove_file(ctx.entry, f"work/{WORK_NAME}")
     preempt.clear_marker(work_dir(ctx), True)

@@ -1,4 +1,5 @@
-"""The metrics log: one CSV row per optimiser step, TensorBoard events when tensorboard imports.
+"""The metrics log: one CSV row per optimiser step, and the same figures as TensorBoard scalars
+when given a :class:`~jdof_pipe.train.tensorboard_log.TensorBoardLog`.
 
 Columns: epoch, step, every loss term, total, regions per sample (k + 1), the three learning
 rates, samples/s, the fraction of the step spent waiting for data, and the mask entry (segment
@@ -15,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from jdof_pipe.atomic import write_text
+from jdof_pipe.train.tensorboard_log import TensorBoardLog
 
 COLUMNS = ("epoch", "step", "ph", "flow_dp", "flow_net", "smooth", "total", "regions_per_sample",
            "lr_depth", "lr_pose", "lr_flow", "samples_per_s", "data_wait", "mask_entry")
@@ -35,7 +37,8 @@ def _parse(column: str, value: str) -> Any:
 
 
 class MetricsLog:
-    """Append-only CSV (and optional TensorBoard) writer; ``keep`` rows of an existing file survive."""
+    """Append-only CSV (and optional TensorBoard) writer; ``keep`` rows of an existing file survive.
+    ``tensorboard``: the events folder (None = no events); it starts at the kept rows' last step."""
 
     def __init__(self, path: Path, keep: int = 0, tensorboard: Path | None = None) -> None:
         self.path = Path(path)
@@ -48,33 +51,26 @@ class MetricsLog:
         self.rows = len(old)
         self._file = open(self.path, "a", newline="")
         self._csv = csv.DictWriter(self._file, fieldnames=COLUMNS, lineterminator="\n")
-        self._tb = _tensorboard(tensorboard, purge_step=self.rows + 1) if tensorboard else None
+        self.tb = TensorBoardLog(tensorboard, purge_step=self.rows + 1) if tensorboard else None
 
     def append(self, row: dict[str, Any]) -> None:
         self._csv.writerow({k: row.get(k, "") for k in COLUMNS})
         self._file.flush()
         self.rows += 1
-        if self._tb is not None:
-            for k in COLUMNS[2:-1]:
-                if isinstance(row.get(k), float):
-                    self._tb.add_scalar(k, row[k], row["step"])
+        if self.tb is not None:
+            self.tb.scalars({k: row[k] for k in COLUMNS[2:-1] if isinstance(row.get(k), float)}, row["step"])
 
     def sync(self) -> None:
         """Make the rows so far durable (before a checkpoint records their count)."""
         self._file.flush()
         os.fsync(self._file.fileno())
-        if self._tb is not None:
-            self._tb.flush()
+        if self.tb is not None:
+            self.tb.flush()
 
     def close(self) -> None:
-        self._file.close()
-        if self._tb is not None:
-            self._tb.close()
-
-
-def _tensorboard(folder: Path, purge_step: int) -> Any:
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-    except ImportError:  # tensorboard is optional
-        return None
-    return SummaryWriter(str(folder), purge_step=purge_step)
+        """Close the CSV and the events (again: a no-op)."""
+        if not self._file.closed:
+            self._file.close()
+        if self.tb is not None:
+            self.tb.close()
+            self.tb = None
