@@ -58,6 +58,8 @@ PARAMS = {
     "seed_offset": Param(0, int, "added to the manifest seed (initial weights and sample order)", minimum=0),
     "device": Param("auto", str, "cpu, cuda, cuda:N or auto (cuda when available)", keyed=False),
     "workers": Param(0, int, "DataLoader worker processes", minimum=0, keyed=False),
+    "amp": Param(True, bool, "bf16 autocast and channels_last on GPU (ignored on CPU)", keyed=False),
+    "compile": Param(False, bool, "torch.compile the FlowNet (first steps compile: minutes)", keyed=False),
     "tensorboard": Param("auto", str, "TensorBoard events of the loss terms in tb/ (auto: when the tensorboard "
                          "package imports)", choices=("auto", "on", "off"), keyed=False),
 }
@@ -90,14 +92,15 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     from jdof_pipe.train.ddp import init_distributed, shutdown
 
     where = ctx.manifest.where("stages", "flow-pretrain", "params", "device")
-    env = init_distributed(ctx.params["device"], amp=False, where=f"{where}: stages.flow-pretrain.params.device")
+    env = init_distributed(ctx.params["device"], amp=ctx.params["amp"],
+                           where=f"{where}: stages.flow-pretrain.params.device")
     try:
-        _train(ctx, w, env.device)
+        _train(ctx, w, env)
     finally:
         shutdown(env)
 
 
-def _train(ctx: Context, w: PartWriter, device: Any) -> None:
+def _train(ctx: Context, w: PartWriter, env: Any) -> None:
     import torch
     import torch.distributed as dist
 
@@ -108,6 +111,7 @@ def _train(ctx: Context, w: PartWriter, device: Any) -> None:
     from jdof_pipe.flow.pretrain import PretrainConfig, pretrain_flownet, shard_pairs
     from jdof_pipe.train.reader import flow_lookup
     from jdof_pipe.models import FlowNet
+    from jdof_pipe.speed import autocast_for, prepare
 
     p = ctx.params
     cfg = _model_config(p, ctx.manifest)
@@ -115,7 +119,9 @@ def _train(ctx: Context, w: PartWriter, device: Any) -> None:
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         net = FlowNet(cfg.flow.widths, cfg.num_scales)
-    net.to(device)
+    device = env.device
+    channels_last = env.amp  # the GPU layout with autocast; the CPU keeps the layout its results were measured in
+    prepare(net, device, channels_last=channels_last, compile=p["compile"])
     model: torch.nn.Module = net
     if dist.is_initialized() and dist.get_world_size() > 1:
         model = torch.nn.parallel.DistributedDataParallel(net, device_ids=[device] if device.type == "cuda" else None)
@@ -142,7 +148,7 @@ def _train(ctx: Context, w: PartWriter, device: Any) -> None:
         def batches(epoch: int) -> Any:
             return shard_pairs(paths, counts, p["batch_size"], seed, epoch, p["workers"], flow=target)
 
-        history = pretrain_flownet(model, batches, config, device, log)
+        history = pretrain_flownet(model, batches, config, device, log, autocast_for(device, env.amp), channels_last)
     if not history:
         raise UserError(f"stage flow-pretrain: the shards of {ctx.inputs['shards'].path} gave no training batch")
     info = {"stage": "flow-pretrain", "objective": config.objective, "shards_key": ctx.inputs["shards"].key,

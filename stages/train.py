@@ -103,6 +103,8 @@ PARAMS = {
     "device": Param("auto", str, "auto (cuda when available), cpu or cuda", choices=("auto", "cpu", "cuda"),
                     keyed=False),
     "amp": Param(True, bool, "bf16 autocast and channels_last on GPU (ignored on CPU)", keyed=False),
+    "compile": Param(False, bool, "torch.compile the three nets (nn.Module.compile: the first steps compile, "
+                     "minutes; checkpoints are unchanged)", keyed=False),
     "seed_offset": Param(0, int, "added to the manifest seed for init, data order and noise"),
     "flownet_init": Param("random", str, "the FlowNet's initial weights: random (seeded) or pretrain (the "
                           "flow-pretrain stage's FlowNet, e.g. distilled from DIS; same models widths)",

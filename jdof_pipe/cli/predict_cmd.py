@@ -21,8 +21,11 @@ DEFAULT_SIZE = (416, 128)
 @click.option("--width", type=int, default=None, help="Working width (default: the checkpoint's, else 416).")
 @click.option("--height", type=int, default=None, help="Working height (default: the checkpoint's, else 128).")
 @click.option("--flow/--no-flow", default=True, show_default=True, help="Also predict flow between consecutive frames.")
+@click.option("--amp/--no-amp", default=True, show_default=True,
+              help="bf16 autocast and channels_last on a CUDA device (ignored on the CPU).")
+@click.option("--compile", "compile_", is_flag=True, help="torch.compile the nets (the first batch compiles).")
 def predict(checkpoint: Path, inputs: tuple[str, ...], out: Path, batch_size: int, device: str,
-            width: int | None, height: int | None, flow: bool) -> None:
+            width: int | None, height: int | None, flow: bool, amp: bool, compile_: bool) -> None:
     """Predict depth (16-bit KITTI png + .npy) and flow to the next frame (KITTI flow png) for each
     frame of INPUT... (images, folders of images, or video files; paths or fsspec URLs such as
     s3://bucket/drive/, downloaded first), with a colour preview per frame.
@@ -38,6 +41,7 @@ def predict(checkpoint: Path, inputs: tuple[str, ...], out: Path, batch_size: in
     from jdof_pipe.predict.inputs import collect_inputs
     from jdof_pipe.predict.remote_inputs import localise
     from jdof_pipe.predict.run import predict_sequences
+    from jdof_pipe.speed import prepare
     from jdof_pipe.storage import is_url
 
     if (width is None) != (height is None):
@@ -59,9 +63,12 @@ def predict(checkpoint: Path, inputs: tuple[str, ...], out: Path, batch_size: in
     else:
         dev = resolve_device(device, where="--device")
         nets = load_nets(checkpoint, dev)
+        fast = amp and dev.type == "cuda"
+        for net in (nets.depth, nets.flow):
+            prepare(net, dev, channels_last=fast, compile=compile_)
         size = (width, height) if width is not None and height is not None else (nets.input_size or DEFAULT_SIZE)
-        depth = DepthPredictor(nets.depth, nets.config.min_depth, nets.config.max_depth, size, dev)
-        flow_fn = FlowPredictor(nets.flow, size, dev) if flow else None
+        depth = DepthPredictor(nets.depth, nets.config.min_depth, nets.config.max_depth, size, dev, amp=amp)
+        flow_fn = FlowPredictor(nets.flow, size, dev, amp=amp) if flow else None
     total = sum(s.count for s in sequences)
     with progress(total or None, "predict", "frame") as bar:
         counts = predict_sequences(sequences, out, depth, flow_fn, batch_size, bar.update)

@@ -14,14 +14,17 @@ FlowNet's scales against the target at full resolution, in pixels.
 
 from __future__ import annotations
 
+import contextlib
+
 import torch
 from torch import Tensor
 
 from jdof_pipe.losses.flow_loss import flow_epe_loss, multiscale_flow_loss
+from jdof_pipe.speed import Autocast
 
 
 def distill_step(net: torch.nn.Module, optimizer: torch.optim.Optimizer, cur: Tensor, nxt: Tensor,
-                 target: Tensor) -> dict[str, float]:
+                 target: Tensor, autocast: Autocast = contextlib.nullcontext) -> dict[str, float]:
     """One optimiser step: cur, nxt ``(B, 3, H, W)`` uint8 (or float in [0, 1]); target ``(B, 2, H, W)``
     px, t -> t+1. Returns ``loss`` (multi-scale EPE), ``epe`` (finest scale), ``target_px`` (the
     target's mean length) and the batch's mean predicted flow ``mean_u``/``mean_v`` (px)."""
@@ -30,7 +33,9 @@ def distill_step(net: torch.nn.Module, optimizer: torch.optim.Optimizer, cur: Te
     target = target.float()
     if target.shape[0] != cur.shape[0] or target.shape[1] != 2 or target.shape[-2:] != cur.shape[-2:]:
         raise ValueError(f"target flow {tuple(target.shape)} does not fit frames {tuple(cur.shape)}")
-    flows = net(torch.cat((cur, nxt), dim=1))
+    with autocast():  # the forward pass; the loss in float32
+        flows = net(torch.cat((cur, nxt), dim=1))
+    flows = [f.float() for f in flows]
     loss = multiscale_flow_loss(flows, target)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()

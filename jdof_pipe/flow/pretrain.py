@@ -17,6 +17,7 @@ samples by rank and ``pad`` gives every rank the same number of steps.
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from functools import partial
 from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
@@ -30,6 +31,7 @@ from jdof_pipe.flow.objectives import OBJECTIVES
 from jdof_pipe.flow.occlusion import A1, A2
 from jdof_pipe.flow.pretrain_loss import MAX_OCCLUDED, warmup_loss
 from jdof_pipe.losses.photometric import ALPHA
+from jdof_pipe.speed import Autocast, frames_in
 
 # frames t and t+1, (B, 3, H, W) uint8 RGB; for ``distill`` also the target flow (B, 2, H, W) px
 Batch = tuple[Tensor, ...]
@@ -62,13 +64,17 @@ class PretrainConfig:
 
 
 def warmup_step(net: torch.nn.Module, optimizer: torch.optim.Optimizer, cur: Tensor, nxt: Tensor,
-                config: PretrainConfig, mask_occlusions: bool = True) -> dict[str, float]:
+                config: PretrainConfig, mask_occlusions: bool = True,
+                autocast: Autocast = contextlib.nullcontext) -> dict[str, float]:
     """One optimiser step on a batch: cur, nxt ``(B, 3, H, W)`` uint8 (or float in [0, 1]) on the
-    net's device. Returns the loss terms and the batch's mean forward flow ``mean_u``/``mean_v`` (px)."""
+    net's device (forward and loss under ``autocast``). Returns the loss terms and the batch's mean
+    forward flow ``mean_u``/``mean_v`` (px)."""
     if cur.dtype == torch.uint8:
         cur, nxt = cur.float() / 255.0, nxt.float() / 255.0
     b = cur.shape[0]
-    flows = net(torch.cat((torch.cat((cur, nxt), dim=1), torch.cat((nxt, cur), dim=1)), dim=0))
+    with autocast():
+        flows = net(torch.cat((torch.cat((cur, nxt), dim=1), torch.cat((nxt, cur), dim=1)), dim=0))
+    flows = [f.float() for f in flows]
     loss = warmup_loss([f[:b] for f in flows], [f[b:] for f in flows], cur, nxt, config.smoothness,
                        config.alpha, config.a1, config.a2, mask_occlusions, config.max_occluded)
     optimizer.zero_grad(set_to_none=True)
@@ -80,9 +86,11 @@ def warmup_step(net: torch.nn.Module, optimizer: torch.optim.Optimizer, cur: Ten
 
 
 def pretrain_flownet(net: torch.nn.Module, batches: Callable[[int], Iterable[Batch]], config: PretrainConfig,
-                     device: torch.device, log: Callable[[dict[str, Any]], None] | None = None) -> list[dict[str, Any]]:
+                     device: torch.device, log: Callable[[dict[str, Any]], None] | None = None,
+                     autocast: Autocast = contextlib.nullcontext, channels_last: bool = False) -> list[dict[str, Any]]:
     """Train ``net`` (already on ``device``) in place; returns one metrics row per step
-    (``jdof_pipe.flow.objectives.metrics`` of the objective). ``distill`` batches are ``(cur, next, target flow)``."""
+    (``jdof_pipe.flow.objectives.metrics`` of the objective). ``distill`` batches are ``(cur, next, target flow)``.
+    ``autocast`` wraps each forward pass; ``channels_last`` puts the frames in the net's memory format."""
     optimizer = torch.optim.Adam(net.parameters(), lr=config.lr)
     net.train()
     rows: list[dict[str, Any]] = []
@@ -91,14 +99,14 @@ def pretrain_flownet(net: torch.nn.Module, batches: Callable[[int], Iterable[Bat
         for batch in batches(epoch):
             if config.max_steps is not None and len(rows) >= config.max_steps:
                 break
-            cur, nxt = (t.to(device, non_blocking=True) for t in batch[:2])
+            cur, nxt = (frames_in(t.to(device, non_blocking=True), channels_last) for t in batch[:2])
             if config.objective == "distill":
                 if len(batch) < 3:
                     raise ValueError("the distill objective needs (cur, next, target flow) batches")
-                terms = distill_step(net, optimizer, cur, nxt, batch[2].to(device, non_blocking=True))
+                terms = distill_step(net, optimizer, cur, nxt, batch[2].to(device, non_blocking=True), autocast)
             else:
                 terms = warmup_step(net, optimizer, cur, nxt, config,
-                                    mask_occlusions=len(rows) >= config.occlusion_from)
+                                    mask_occlusions=len(rows) >= config.occlusion_from, autocast=autocast)
             samples += int(cur.shape[0])
             rows.append({"epoch": epoch, "step": len(rows), "samples": samples, **terms})
             if log is not None:

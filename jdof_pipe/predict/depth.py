@@ -10,6 +10,7 @@ import torch
 from jdof_pipe.data.frames import to_working_size
 from jdof_pipe.errors import UserError
 from jdof_pipe.models import DepthNet, disp_to_depth
+from jdof_pipe.speed import autocast_for, frames_in
 
 
 def frames_to_tensor(images: Sequence[np.ndarray], size: tuple[int, int], device: torch.device) -> torch.Tensor:
@@ -37,19 +38,21 @@ def check_size(size: tuple[int, int], levels: int, where: str) -> None:
 class DepthPredictor:
     """``predictor(images) -> [(h, w) float32 disparity]``: the finest DepthNet output through
     ``disp_to_depth(disp, min_depth, max_depth)`` (the *scaled* disparity; depth = 1 / it), at the
-    working ``size = (w, h)`` whatever the input frames' sizes."""
+    working ``size = (w, h)`` whatever the input frames' sizes. ``amp``: bf16 autocast and
+    channels_last frames on CUDA (the net prepared with :func:`jdof_pipe.speed.prepare`)."""
 
     def __init__(self, net: DepthNet, min_depth: float, max_depth: float, size: tuple[int, int],
-                 device: torch.device) -> None:
+                 device: torch.device, amp: bool = False) -> None:
         check_size(size, len(net.unet.widths), "depth network")
         self.net, self.min_depth, self.max_depth = net, float(min_depth), float(max_depth)
         self.size, self.device = (int(size[0]), int(size[1])), device
+        self.autocast, self.channels_last = autocast_for(device, amp), amp and device.type == "cuda"
 
     def __call__(self, images: Sequence[np.ndarray]) -> list[np.ndarray]:
         if not images:
             return []
-        x = frames_to_tensor(images, self.size, self.device)
-        with torch.inference_mode():
-            disp = self.net(x)[0]
+        x = frames_in(frames_to_tensor(images, self.size, self.device), self.channels_last)
+        with torch.inference_mode(), self.autocast():
+            disp = self.net(x)[0].float()
             scaled, _ = disp_to_depth(disp, self.min_depth, self.max_depth)
         return list(scaled[:, 0].float().cpu().numpy())

@@ -8,6 +8,7 @@ import numpy as np
 import torch
 
 from jdof_pipe.errors import UserError
+from jdof_pipe.speed import autocast_for, frames_in
 from jdof_pipe.flow.dis import DisFlow
 from jdof_pipe.geometry.flow import resize_flow
 from jdof_pipe.models import FlowNet
@@ -21,11 +22,13 @@ class FlowPredictor:
     of each pair's own resolution. The frames are resized to the working ``size = (w, h)``, the
     FlowNet's output at ``scale`` goes back to the pair's size with ``resize_flow`` (vectors scaled)."""
 
-    def __init__(self, net: FlowNet, size: tuple[int, int], device: torch.device, scale: int = 0) -> None:
+    def __init__(self, net: FlowNet, size: tuple[int, int], device: torch.device, scale: int = 0,
+                 amp: bool = False) -> None:
         check_size(size, len(net.unet.widths), "flow network")
         if not 0 <= scale < net.num_scales:
             raise UserError(f"flow scale {scale} outside the network's {net.num_scales} scales")
         self.net, self.size, self.device, self.scale = net, (int(size[0]), int(size[1])), device, int(scale)
+        self.autocast, self.channels_last = autocast_for(device, amp), amp and device.type == "cuda"
 
     def __call__(self, pairs: Sequence[Pair]) -> list[np.ndarray]:
         if not pairs:
@@ -35,8 +38,8 @@ class FlowPredictor:
                 raise ValueError(f"a flow pair needs two frames of one size, got {a.shape} and {b.shape}")
         x = torch.cat((frames_to_tensor([a for a, _ in pairs], self.size, self.device),
                        frames_to_tensor([b for _, b in pairs], self.size, self.device)), dim=1)
-        with torch.inference_mode():
-            flow = self.net(x)[self.scale]
+        with torch.inference_mode(), self.autocast():
+            flow = self.net(frames_in(x, self.channels_last))[self.scale].float()
         out = []
         for i, (a, _) in enumerate(pairs):
             full = resize_flow(flow[i:i + 1].float(), (a.shape[0], a.shape[1]))

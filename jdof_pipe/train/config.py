@@ -45,6 +45,7 @@ class TrainConfig:
     tensorboard: str
     device: str
     amp: bool
+    compile: bool
     seed_offset: int
     flow_weight_warmup_epochs: int
     smoothness_weight: float

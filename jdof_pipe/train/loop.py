@@ -92,6 +92,9 @@ class _Run:
             keep_freed_memory()  # no page-fault storm from re-mmapping the big per-step tensors
         seed_all(self.seed)  # the same initial weights on every rank
         self.nets = place(JointNets(cfg.models), env)
+        if cfg.compile:
+            for net in (self.nets.depth, self.nets.pose, self.nets.flow):
+                net.compile()  # in place: parameter names, so checkpoints, stay the same
         self.optims, self.scheds = build_optimizers(self.nets, cfg)
         remote = self.ctx.entry.remote
         if remote is not None and not (self.work / WORK_NAME).is_file():  # requeued on another machine
