@@ -285,3 +285,27 @@ def test_train_preempted_on_one_machine_resumes_on_another(s3_env, tmp_path: Pat
     assert ref["state"]["step"] == got["state"]["step"] == 8  # 2 epochs of 4 samples
     assert ref["state"]["mask_history"] == got["state"]["mask_history"]
     assert not fs.exists(f"{base}/train/{entry.key}/work/last.pt")  # dropped once complete
+
+
+def test_cache_ls_and_verify_read_the_store(s3_env, tmp_path: Path, monkeypatch) -> None:
+    """``cache ls`` / ``cache verify`` on ``--cache-root s3://...`` from a machine with an empty mirror
+    see the store's entries, and verify names a damaged object on the store."""
+    from click.testing import CliRunner
+
+    from jdof_pipe.cli.main import cli
+
+    url = s3_env.bucket() + "/cache"
+    run(_toy(tmp_path, url), TOY, workers=1, echo=quiet)
+    monkeypatch.setenv("JDOF_MIRROR", str(tmp_path / "elsewhere"))
+    res = CliRunner().invoke(cli, ["cache", "ls", "--cache-root", url, "--json"])
+    assert res.exit_code == 0, res.output
+    listed = json.loads(res.output)
+    assert sorted(e["stage"] for e in listed) == ["count", "total"] and all(e["status"] == "complete" for e in listed)
+    assert all(e["bytes"] > 0 and e["parts_done"] == e["parts"] for e in listed)  # from the markers
+    res = CliRunner().invoke(cli, ["cache", "verify", "--cache-root", url])
+    assert res.exit_code == 0, res.output
+    fs, base = filesystem(url)
+    key = resolve(_toy(tmp_path, url), TOY)["count"].key
+    fs.pipe_file(f"{base}/count/{key}/numbers/001.json", b"damaged")
+    res = CliRunner().invoke(cli, ["cache", "verify", "--cache-root", url])
+    assert res.exit_code == 1 and "numbers/001.json" in res.output and "checksum mismatch" in res.output

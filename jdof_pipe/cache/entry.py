@@ -3,13 +3,11 @@
 Layout::
 
     meta.json            stage, key, params, inputs, code version, created, host, parts, status
-    parts/<part>.json    completion marker: {files: {rel: sha256}, bytes, seconds, cpu_seconds, warm, host, read}
-                         (read: {"stage/key": digest} of the input files the part was built from,
-                         jdof_pipe.cache.reads)
+    parts/<part>.json    completion marker: {files: {rel: sha256}, bytes, seconds, cpu_seconds, warm, host,
+                         read: {"stage/key": digest of the input files it was built from}}
     parts/_final.json    marker of the files ``finalize`` wrote
     <data files>         at the entry-relative paths the stage asked for
-    .staging/            private per-attempt folders (removed on commit; stale ones on retry)
-    .locks/              flock files (one per part)
+    .staging/, .locks/   private per-attempt folders (removed on commit), flock files (one per part)
 
 A part is complete iff its marker exists. Its files are fsync'ed and renamed into place *before*
 the marker is written, so a crash at any point leaves either a complete part or an absent one.
@@ -60,10 +58,8 @@ class Entry:
         return remote_of(self.root)
 
     def _push_meta(self) -> None:
-        if self.remote is not None:
-            self.remote.push_meta(self)
+        self.remote.push_meta(self) if self.remote is not None else None
 
-    # -- metadata -----------------------------------------------------------------------------
     @property
     def meta_path(self) -> Path:
         return self.path / "meta.json"
@@ -129,7 +125,6 @@ class Entry:
             for stale in (self.path / ".staging").glob("*"):
                 shutil.rmtree(stale, ignore_errors=True)
 
-    # -- parts --------------------------------------------------------------------------------
     def marker_path(self, part: str) -> Path:
         return self.path / "parts" / f"{part}.json"
 
@@ -252,9 +247,9 @@ class Entry:
             self.remote.drop_part(self, part)
         self.marker_path(part).unlink(missing_ok=True)
 
-    # -- integrity ----------------------------------------------------------------------------
     def verify(self) -> list[tuple[str, str]]:
-        """Re-hash every committed file: ``[(path, problem)]`` for each missing or changed one."""
+        """Re-hash every committed file: ``[(path, problem)]`` for each missing or changed one (a
+        remote cache's file the mirror does not hold is hashed on the store)."""
         bad: list[tuple[str, str]] = []
         for part in sorted(self.done_parts()) + [FINAL]:
             marker_file = self.marker_path(part)
@@ -263,7 +258,11 @@ class Entry:
                 continue
             for rel, digest in (self.marker(part) or {}).get("files", {}).items():
                 path = self.path / rel
-                if not path.is_file():
+                if not path.is_file() and self.remote is not None:  # not mirrored: hash it on the store
+                    found = self.remote.sha256(self, rel)
+                    if found != digest:
+                        bad.append((str(path), "missing" if found is None else "checksum mismatch"))
+                elif not path.is_file():
                     bad.append((str(path), "missing"))
                 elif sha256_file(path) != digest:
                     bad.append((str(path), "checksum mismatch"))
@@ -295,4 +294,6 @@ class Entry:
         return dropped
 
     def size_bytes(self) -> int:
+        if self.remote is not None:  # the committed bytes, wherever they are
+            return sum(int((self.marker(p) or {}).get("bytes", 0)) for p in sorted(self.done_parts()) + [FINAL])
         return sum(p.stat().st_size for p in self.path.rglob("*") if p.is_file())
