@@ -83,15 +83,17 @@ def comparable(entry: Any) -> dict[str, str]:
     if events:  # file names hold time, host and pid, each event its wall time: compare what they say
         for rel in events:
             del out[rel]
-        out["tb/"] = "norm:" + events_digest(entry.file("tb"))
+        out["tb/"] = "norm:" + hashlib.sha256("".join(events_digest(entry.file(r)) for r in sorted(events))
+                                              .encode()).hexdigest()
     return out
 
 
-def events_digest(folder: Path) -> str:
-    """sha256 over a TensorBoard folder's scalars (but the timing ones) and images, by tag and step."""
+def events_digest(path: Path) -> str:
+    """sha256 over a TensorBoard event file's scalars (but the timing ones) and images, by tag and step
+    (the wall times in every event and the file's name differ between any two runs)."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    acc = EventAccumulator(str(folder), size_guidance={"scalars": 0, "images": 0})
+    acc = EventAccumulator(str(path), size_guidance={"scalars": 0, "images": 0})
     acc.Reload()
     h = hashlib.sha256()
     tags = acc.Tags()

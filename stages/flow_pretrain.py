@@ -27,7 +27,6 @@ import csv
 import io
 import json
 import math
-import shutil
 import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping
@@ -36,7 +35,7 @@ from jdof_pipe.errors import UserError
 from jdof_pipe.flow.objectives import OBJECTIVES, TERMS, metrics
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
-from jdof_pipe.train.tensorboard_log import TensorBoardLog, wanted
+from jdof_pipe.train.tensorboard_log import TensorBoardLog, merge_events, wanted
 
 if TYPE_CHECKING:  # pragma: no cover
     from jdof_pipe.models import ModelConfig
@@ -159,8 +158,7 @@ def _train(ctx: Context, w: PartWriter, env: Any) -> None:
     w.path("metrics.csv").write_text(_csv(history, config.objective))
     if tb is not None:  # the events beside metrics.csv: <entry>/tb/
         tb.close()
-        for f in sorted(Path(events.name).iterdir()):
-            shutil.copyfile(f, w.path(f"tb/{f.name}"))
+        merge_events(Path(events.name), w)
     events.cleanup()
     w.path("summary.json").write_text(json.dumps(_summary(history, info, device.type), indent=1) + "\n")
 

@@ -17,6 +17,7 @@ from jdof_pipe.registry import Registry
 from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
 from jdof_pipe.train.metrics_log import LOSS_TERMS
+from jdof_pipe.train.tensorboard_log import EVENTS
 from reliability.compare import comparable, events_digest
 from tests.helpers import STAGE_NETS, UPSTREAM, quiet
 
@@ -54,7 +55,7 @@ def _events(folder: Path) -> EventAccumulator:
 
 def test_train_events_hold_every_term_the_probe_and_refresh_images(runs: dict) -> None:
     entry = runs["nodes"]["a"]["train"].entry
-    assert any(rel.startswith("tb/events.out.tfevents") for rel in entry.files())
+    assert EVENTS in entry.files()
     assert not entry.file("work/tb").exists()  # moved under the entry once complete
     acc = _events(entry.file("tb"))
     tags = acc.Tags()
@@ -83,8 +84,10 @@ def test_logdir_of_the_stage_finds_each_run_and_flow_pretrain_logs_too(runs: dic
 
 def test_events_of_two_identical_runs_compare_equal(runs: dict) -> None:
     a, b = (runs["nodes"][c]["train"].entry for c in ("a", "b"))
-    assert sorted(r for r in a.files() if r.startswith("tb/")) != sorted(r for r in b.files() if r.startswith("tb/"))
-    assert comparable(a)["tb/"] == comparable(b)["tb/"] == "norm:" + events_digest(a.file("tb"))
+    for e in (a, b):  # one file under a name free of time, host and pid: a rebuilt entry replaces it
+        assert [r for r in e.files() if r.startswith("tb/")] == [EVENTS]
+    assert comparable(a)["tb/"] == comparable(b)["tb/"]
+    assert events_digest(a.file(EVENTS)) == events_digest(b.file(EVENTS))
 
 
 def test_off_writes_none_and_on_without_the_package_is_one_error(runs: dict, monkeypatch) -> None:

@@ -163,6 +163,13 @@ def test_sigusr2_checkpoints_exits_75_and_the_rerun_matches_an_uninterrupted_run
     run(load_manifest(site / "m.yaml", REG, cache_root=site / "cacheB"), REG, ["train"], workers=1,
         echo=lambda _: None)  # the rerun (in this process too)
     same_final_state(ref, entry, steps=12)
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    from jdof_pipe.train.tensorboard_log import EVENTS
+
+    events = EventAccumulator(str(entry.file(EVENTS)), size_guidance={"scalars": 0})
+    events.Reload()  # both attempts' events in one file, each step once (the rerun purged after its checkpoint)
+    assert [e.step for e in events.Scalars("ph")] == list(range(1, 13))
 
 
 @pytest.mark.parametrize("flow_target", ["flownet", "initial"])

@@ -1,8 +1,8 @@
 """The ``train`` stage's outputs, written through the part writer once training is over.
 
 ``checkpoint.pt`` (kind train: weights, optimisers, schedulers, RNG, state), ``flownet.pt`` (kind
-flownet), ``metrics.csv``, ``curves.png``, ``summary.json`` and, when tensorboard was importable,
-``tb/`` event files.
+flownet), ``metrics.csv``, ``curves.png``, ``summary.json`` and, when TensorBoard events were written,
+``tb/events.out.tfevents.jdof``.
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ from jdof_pipe.checkpoint import save_checkpoint, save_flownet
 from jdof_pipe.models import JointNets
 from jdof_pipe.stage import PartWriter
 from jdof_pipe.train.config import TrainConfig
+from jdof_pipe.train.tensorboard_log import merge_events
 from jdof_pipe.train.metrics_log import LOSS_TERMS, read_metrics
 from jdof_pipe.train.plots import draw_curves
 from jdof_pipe.train.state import TrainState
@@ -58,10 +59,7 @@ def write_outputs(writer: PartWriter, payload: dict[str, Any], nets: JointNets, 
     rows = read_metrics(work / "metrics.csv")
     terms = [t for t in LOSS_TERMS if any(r[t] != 0.0 for r in rows)] or list(LOSS_TERMS)
     draw_curves(rows, writer.path("curves.png"), terms)
-    tb = work / "tb"
-    if tb.is_dir():
-        for f in sorted(p for p in tb.rglob("*") if p.is_file()):
-            shutil.copyfile(f, writer.path(f"tb/{f.relative_to(tb).as_posix()}"))
+    merge_events(work / "tb", writer)
     info = summary(rows, state, cfg, probe)
     writer.path("summary.json").write_text(json.dumps(info, indent=1, sort_keys=True) + "\n")
     return info

@@ -5,7 +5,10 @@ frame, depth, flow and motion masks as images. ``flow-pretrain`` logs its loss t
 
 Events go to ``<entry>/work/tb`` while the run lasts and to ``<entry>/tb`` once it is complete, so
 ``tensorboard --logdir <cache>/train`` shows the finished and the running ones. A resumed run purges
-the steps after its checkpoint (``purge_step``), so no step is shown twice.
+the steps after its checkpoint (``purge_step``), so no step is shown twice. The entry holds one file,
+``tb/events.out.tfevents.jdof`` (:func:`merge_events`: each attempt's file in the order they were
+written; an event file is a sequence of records, so the concatenation is one), under a name that does
+not depend on time, host or pid: a rebuilt entry replaces it.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import numpy as np
 from jdof_pipe.errors import UserError
 
 MODES = ("auto", "on", "off")
+EVENTS = "tb/events.out.tfevents.jdof"
 
 
 def available() -> bool:
@@ -104,3 +108,13 @@ def log_refresh_images(tb: TensorBoardLog, nets: Any, batch: Mapping[str, Any], 
     for name, images in panels.items():
         tb.images(f"refresh/{name}", images, step)
     tb.flush()
+
+
+def merge_events(folder: Path, writer: Any) -> None:
+    """Write the event files under ``folder`` (oldest first) as the entry's :data:`EVENTS` file."""
+    files = sorted((p for p in folder.glob("*tfevents*") if p.is_file()), key=lambda p: p.stat().st_mtime_ns) \
+        if folder.is_dir() else []
+    if files:
+        with open(writer.path(EVENTS), "wb") as out:
+            for f in files:
+                out.write(f.read_bytes())
