@@ -190,6 +190,16 @@ def test_train_streams_shards_from_store_and_matches_local(s3_env, tmp_path: Pat
         assert fs.cat_file(f"{base}/train/{key}/{rel}") == nodes_l["train"].entry.file(rel).read_bytes(), rel
     produced = json.loads(fs.cat_file(f"{base}/train/{key}/meta.json"))["summary"]["produces"]
     assert produced and all(fs.exists(f"{base}/{s}/{k}/meta.json") for s, k in produced)
+    # `results` on another machine reads the summaries from the store
+    from click.testing import CliRunner
+
+    from jdof_pipe.cli.main import cli
+
+    os.environ["JDOF_MIRROR"] = str(tmp_path / "another")
+    res = CliRunner().invoke(cli, ["results", "-m", str(tmp_path / "remote.yaml")])
+    assert res.exit_code == 0, res.output
+    assert f"train {key}" in res.output and "masks, epoch 1: segment" in res.output
+    assert "not in the cache" not in res.output
 
 
 def test_without_flock_the_marker_protocol_alone_runs_the_cache(tmp_path: Path, monkeypatch) -> None:

@@ -49,3 +49,14 @@ def pull_inputs(entries: Iterable[Entry], echo: Echo | None = None) -> None:
                 todo.append(up)
     if fetched and echo is not None:
         echo(f"fetched {fetched} input file(s) from the store into the mirror")
+
+
+def fetch(entry: Entry, *rels: str) -> None:
+    """The committed files ``rels`` of ``entry`` in the mirror (checked against their sha256), for a
+    command that reads a few small files of an entry (``results``: its summary.json); no-op locally."""
+    remote = entry.remote
+    if remote is None:
+        return
+    remote.pull_meta(entry)
+    known = entry.files()
+    remote.pull_files(entry, {r: known[r] for r in rels if r in known})

@@ -9,6 +9,7 @@ from typing import Any
 import click
 
 from jdof_pipe.cache.entry import Entry
+from jdof_pipe.cache.mirror import fetch
 from jdof_pipe.cli.common import cache_root_option, manifest_option, open_manifest
 from jdof_pipe.train.metrics_log import LOSS_TERMS
 
@@ -97,7 +98,9 @@ def mask_lines(cache_root: Path, mask_entries: dict[str, str]) -> list[str]:
     for first, last, key in runs:
         epochs = f"epoch {first}" if first == last else f"epochs {first}-{last}"
         try:
-            seg = json.loads(Entry(Path(cache_root), "segment", key).file("summary.json").read_text())
+            seg_entry = Entry(Path(cache_root), "segment", key)
+            fetch(seg_entry, "summary.json")  # a remote cache: from the store
+            seg = json.loads(seg_entry.file("summary.json").read_text())
             counts = f"{seg['regions'] - seg['samples']} dynamic regions in {seg['samples']} samples"
             counts += quality_text(seg)
         except (OSError, ValueError, KeyError, TypeError):
@@ -123,6 +126,9 @@ def results(manifest_path: Path, cache_root: str | None) -> None:
             click.echo(f"skipped {node.name} {node.key}: its meta.json is unreadable "
                        "(`jdof-pipe cache verify --repair` moves it aside, `run` rebuilds it)", err=True)
     shown = False
+    for name in ("train", "evaluate-depth", "evaluate-flow"):  # a remote cache: their summaries from the store
+        if name in nodes and nodes[name].entry.is_complete():
+            fetch(nodes[name].entry, "summary.json")
     train = nodes.get("train")
     summary = read_train_summary(train.entry) if train is not None and train.entry.is_complete() else None
     if summary is not None:
