@@ -29,7 +29,6 @@ from jdof_pipe.errors import UserError
 from jdof_pipe.storage import REMOTE_FILE, filesystem, normalise_url, storage_error, store_errors
 
 
-
 class RemoteCache:
     """The store at ``url`` and its local ``mirror`` folder."""
 
@@ -85,14 +84,9 @@ class RemoteCache:
             names = self._call(f"{stage}/{key}/parts", self.fs.ls, folder, False)
         except FileNotFoundError:
             return {}
-        out: dict[str, bytes] = {}
-        for name in names:
-            base = str(name).rsplit("/", 1)[-1]
-            if base.endswith(".json"):
-                data = self._cat(f"{stage}/{key}/parts/{base}")
-                if data is not None:
-                    out[base[:-5]] = data
-        return out
+        paths = [str(n) for n in names if str(n).endswith(".json")]
+        found = self._call(f"{stage}/{key}/parts", functools.partial(self.fs.cat, on_error="omit"), paths) if paths else {}  # one batch
+        return {str(p).rsplit("/", 1)[-1][:-5]: data for p, data in found.items()}
 
     def pull_meta(self, entry: Any) -> None:
         """Make the mirror's ``meta.json`` and part markers of ``entry`` those of the store (an entry
@@ -123,7 +117,7 @@ class RemoteCache:
             if skip and rel.endswith(skip):
                 continue
             dst = entry.path / rel
-            if dst.is_file() and _same(dst, digest):
+            if dst.is_file() and sha256_file(dst) == digest:
                 continue
             data = self._cat(f"{entry.stage}/{entry.key}/{rel}")
             if data is None:
@@ -197,10 +191,6 @@ class RemoteCache:
             if not stage.startswith("."):
                 out.append((stage, key))
         return sorted(out)
-
-
-def _same(path: Path, digest: str) -> bool:
-    return sha256_file(path) == digest
 
 
 @functools.lru_cache(maxsize=16)

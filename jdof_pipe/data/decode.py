@@ -70,13 +70,13 @@ def open_shard(path: str | Path) -> Any:
 
 
 def _read_members(path: str | Path) -> tuple[list[tarfile.TarInfo], int]:
-    try:
-        with open_shard(path) as f, tarfile.open(fileobj=f, mode="r:") as tf:
-            members = tf.getmembers()
-            end = tf.offset
-    except (tarfile.TarError, EOFError, OSError) as e:
-        raise UserError(f"{path}: not a readable tar shard: {e}") from None
-    with open_shard(path) as f:
+    with open_shard(path) as f:  # one open (on a store: one connection) for the headers and the tail
+        try:
+            with tarfile.open(fileobj=f, mode="r:") as tf:
+                members = tf.getmembers()
+                end = tf.offset
+        except (tarfile.TarError, EOFError, OSError) as e:
+            raise UserError(f"{path}: not a readable tar shard: {e}") from None
         f.seek(end)
         tail = f.read(BLOCK)
     if len(tail) < BLOCK or any(tail):
