@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from jdof_pipe.losses import JointLossConfig, build_region_batch, joint_objectives, masks_from_labels
-from jdof_pipe.losses.photometric import region_photometric_loss
+from jdof_pipe.losses.photometric import photometric_error, region_photometric_loss
 from jdof_pipe.models import JointNets, ModelConfig, joint_forward
 from jdof_pipe.train.checkpointing import final_payload
 from jdof_pipe.train.ema import WeightAverage, maybe_average
@@ -41,6 +41,24 @@ def test_automask_drops_pixels_that_move_with_the_camera() -> None:
     masked = region_photometric_loss(a, a, depth, depth, T, Ti, K1, mask, mask, automask=True)
     assert float(plain) > 0.05
     assert float(masked) == 0.0
+
+
+def test_joint_objectives_share_one_unwarped_error_per_sample() -> None:
+    """The auto-mask's unwarped error is computed once per sample and indexed for every region copy
+    and scale; the loss equals computing it inside every region_photometric_loss call."""
+    a, b = _frames()
+    depth = torch.full((3, 1, H, W), 5.0)
+    T = torch.eye(4).repeat(3, 1, 1)
+    T[:, 0, 3] = torch.tensor([2.0, 1.0, -1.0]) * 5.0 / float(K1[0, 0, 0])
+    Ti = torch.linalg.inv(T)
+    frames_t, frames_t1 = torch.cat((a, b)), torch.cat((b, a))
+    idx = torch.tensor([0, 0, 1])  # two region copies of sample 0, one of sample 1
+    masks = torch.rand(3, 1, H, W, generator=torch.Generator().manual_seed(4)).round()
+    ft, ft1, Kn = frames_t[idx], frames_t1[idx], K1.expand(3, -1, -1)
+    inside = region_photometric_loss(ft, ft1, depth, depth, T, Ti, Kn, masks, masks, automask=True)
+    shared = photometric_error(frames_t, frames_t1)[idx]
+    given = region_photometric_loss(ft, ft1, depth, depth, T, Ti, Kn, masks, masks, automask=True, identity=shared)
+    assert torch.equal(inside, given) and float(inside.min()) > 0
 
 
 def test_automask_keeps_pixels_the_warp_explains() -> None:

@@ -29,7 +29,8 @@ def masked_mean(values: Tensor, weight: Tensor) -> Tensor:
 
 def region_photometric_loss(frames_t: Tensor, frames_t1: Tensor, depth_t: Tensor, depth_t1: Tensor,
                             T_fwd: Tensor, T_bwd: Tensor, K: Tensor, mask_t: Tensor, mask_t1: Tensor,
-                            alpha: float = ALPHA, automask: bool = False) -> Tensor:
+                            alpha: float = ALPHA, automask: bool = False,
+                            identity: Tensor | None = None) -> Tensor:
     """Bilateral loss per region item, ``L_ph,r = L_pe(I_t+1, I_t->t+1) + L_pe(I_t, I_t+1->t)``.
 
     All inputs per item (N): frames ``(N, 3, H, W)`` (the images sampled and compared), depths
@@ -40,6 +41,8 @@ def region_photometric_loss(frames_t: Tensor, frames_t1: Tensor, depth_t: Tensor
     Each direction is a mean over its mask; returns ``(N,)``. ``automask`` (monodepth2's, not the
     paper's): a pixel counts only where the warped frame matches better than the unwarped one, so
     what moves with the camera (a lead car at the ego speed, a static camera) trains nothing.
+    ``identity`` ``(N, 1, H, W)``: the unwarped error ``L_pe(I_t, I_t+1)`` if the caller has it
+    (it depends on neither depth nor pose, so one per sample serves every scale and region).
     """
     warped_bwd, valid_bwd = warp_by_depth_pose(frames_t1, depth_t, T_fwd, K)     # I_{t+1 -> t}
     warped_fwd, valid_fwd = warp_by_depth_pose(frames_t, depth_t1, T_bwd, K)     # I_{t -> t+1}
@@ -47,7 +50,7 @@ def region_photometric_loss(frames_t: Tensor, frames_t1: Tensor, depth_t: Tensor
     err_t1 = photometric_error(frames_t1, warped_fwd, alpha)
     w_t, w_t1 = mask_t * valid_bwd, mask_t1 * valid_fwd
     if automask:
-        identity = photometric_error(frames_t, frames_t1, alpha).detach()
+        identity = (photometric_error(frames_t, frames_t1, alpha) if identity is None else identity).detach()
         w_t = w_t * (err_t.detach() < identity).to(w_t.dtype)
         w_t1 = w_t1 * (err_t1.detach() < identity).to(w_t1.dtype)
     return masked_mean(err_t, w_t) + masked_mean(err_t1, w_t1)

@@ -21,7 +21,7 @@ from torch import Tensor
 
 from jdof_pipe.geometry.pose import pose_vec_to_mat
 from jdof_pipe.losses.flow_loss import flow_epe_loss, multiscale_flow_loss, synthesize_flow
-from jdof_pipe.losses.photometric import ALPHA, region_photometric_loss
+from jdof_pipe.losses.photometric import ALPHA, photometric_error, region_photometric_loss
 from jdof_pipe.losses.regions import RegionBatch, composite, sum_over_regions
 from jdof_pipe.losses.smoothness import disparity_smoothness
 from jdof_pipe.models.depth import disp_to_depth
@@ -84,6 +84,8 @@ def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: 
     if tuple(target.shape[-2:]) != (h, w):
         raise ValueError(f"finest flow is {tuple(target.shape[-2:])}, frames are {(h, w)}")
 
+    identity = (photometric_error(frames_t, frames_t1, config.alpha).detach()[idx] if config.automask
+                else None)  # automask's unwarped error: one per sample for every scale and region
     ph_terms, fl_terms, sm_terms = [], [], []
     depth0 = synth0 = None
     for s, (d_t, d_t1) in enumerate(zip(out.disp_t, out.disp_t1)):
@@ -94,7 +96,8 @@ def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: 
         if not config.dynamic_depth:
             depth_t, depth_t1 = _static_only(depth_t, regions), _static_only(depth_t1, regions)
         per_item = region_photometric_loss(ft, ft1, depth_t, depth_t1, T_fwd, T_bwd, Kn,
-                                           regions.masks_t, regions.masks_t1, config.alpha, config.automask)
+                                           regions.masks_t, regions.masks_t1, config.alpha, config.automask,
+                                           identity)
         ph_terms.append(sum_over_regions(per_item, idx, b).mean())
         synth = synthesize_flow(depth_t, T_fwd, Kn, regions.masks_t, idx, b)
         fl_terms.append(flow_epe_loss(synth, target, covered))
