@@ -41,7 +41,7 @@ stages:
              device: cpu}
     resources: {cpus: 2, gpus: 0, mem: 4G, time: "00:20:00"}
   train:
-    # the paper's method at demo widths, 12 epochs of 21 steps (84 training samples, batch 4). Measured
+    # the paper's method at demo widths, 16 epochs of 21 steps (84 training samples, batch 4). Measured
     # choices (docs/EXPERIMENTS.md): automask (without it cars that move with the camera train to
     # infinite depth and moving-object AbsRel diverges), the DepthNet on the full frame with the
     # dynamic regions training the PoseNet only (depth_input full, dynamic_depth false), smoothness,
@@ -50,8 +50,9 @@ stages:
     # (flow_target initial) and the distilled FlowNet are the cold start; lambda 0.3 (L_flow is in pixels
     # of the 208x64 training size, ~6x smaller than at the paper's 1216x352): at the paper's 0.1 one
     # training seed in three collapsed to a constant depth. No refresh: the masks a refresh can make
-    # at this budget are worse than the DIS ones (rigid mode: precision 0.1).
-    params: {method: paper, models: demo, epochs: 12, max_steps_per_epoch: null, batch_size: 4, lr_depth: 0.001,
+    # at this budget are worse than the DIS ones (rigid mode: precision 0.1). 16 epochs, not 12, since
+    # the step became 1.4x faster: all and static AbsRel better on each of three seeds.
+    params: {method: paper, models: demo, epochs: 16, max_steps_per_epoch: null, batch_size: 4, lr_depth: 0.001,
              lr_pose: 0.001, lr_flow: 0.001, lr_schedule: cosine, ema_decay: 0.99, refresh_every: 0,
              num_workers: 1, checkpoint_every: 0, max_regions: 3, flow_target: initial, flownet_init: pretrain,
              depth_hold_steps: 10, automask: true, depth_input: full, dynamic_depth: false, smoothness_weight: 0.001,
