@@ -43,9 +43,9 @@ def test_automask_drops_pixels_that_move_with_the_camera() -> None:
     assert float(masked) == 0.0
 
 
-def test_joint_objectives_share_one_unwarped_error_per_sample() -> None:
-    """The auto-mask's unwarped error is computed once per sample and indexed for every region copy
-    and scale; the loss equals computing it inside every region_photometric_loss call."""
+def test_a_shared_unwarped_error_gives_the_loss_computed_inside() -> None:
+    """joint_objectives computes the auto-mask's unwarped error once per sample and indexes it for
+    every region copy and scale; passed in, it gives the loss region_photometric_loss computes itself."""
     a, b = _frames()
     depth = torch.full((3, 1, H, W), 5.0)
     T = torch.eye(4).repeat(3, 1, 1)

@@ -84,7 +84,7 @@ def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: 
     if tuple(target.shape[-2:]) != (h, w):
         raise ValueError(f"finest flow is {tuple(target.shape[-2:])}, frames are {(h, w)}")
 
-    identity = (photometric_error(frames_t, frames_t1, config.alpha).detach()[idx] if config.automask
+    identity = (photometric_error(frames_t, frames_t1, config.alpha)[idx] if config.automask
                 else None)  # automask's unwarped error: one per sample for every scale and region
     ph_terms, fl_terms, sm_terms = [], [], []
     depth0 = synth0 = None

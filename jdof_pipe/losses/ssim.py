@@ -12,7 +12,7 @@ C2 = 0.03 ** 2
 
 def _box3(x: Tensor) -> Tensor:
     """3x3 box mean of a padded ``(..., H + 2, W + 2)`` tensor -> ``(..., H, W)``, as two separable
-    sums of shifted slices (about 4x cheaper on a CPU than ``avg_pool2d``, same result to 1e-6)."""
+    sums of shifted slices (``avg_pool2d(x, 3, 1)`` up to float rounding; docs/PERFORMANCE.md)."""
     rows = x[..., :, :-2] + x[..., :, 1:-1] + x[..., :, 2:]
     return (rows[..., :-2, :] + rows[..., 1:-1, :] + rows[..., 2:, :]) * (1.0 / 9.0)
 
