@@ -18,6 +18,7 @@ from reliability.record import Result, derive_seed
 from reliability.world import World
 
 CASES = ((signal.SIGINT, True), (signal.SIGTERM, False))
+ALL = (("shard", "SIGINT"), ("shard", "SIGTERM"), ("segment", "SIGINT"), ("segment", "SIGTERM"))
 
 
 def _stderr_lines(err: str) -> list[str]:
@@ -56,5 +57,7 @@ def signal_case(world: World, stage: str, sig: int, group: bool, base_seed: int)
                   "rerun exit 0, outputs equal the reference", obs, ok, seed, time.perf_counter() - t0)
 
 
-def signal_cases(world: World, base_seed: int, stages: tuple[str, ...] = ("shard", "segment")) -> list[Result]:
-    return [signal_case(world, stage, sig, group, base_seed) for stage in stages for sig, group in CASES]
+def signal_cases(world: World, base_seed: int, which: tuple[tuple[str, str], ...] = ALL) -> list[Result]:
+    """One case per ``(stage, signal name)`` of ``which``."""
+    return [signal_case(world, stage, sig, group, base_seed) for stage, name in which
+            for sig, group in CASES if sig.name == name]

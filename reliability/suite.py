@@ -15,23 +15,26 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from reliability import signals
 from reliability.record import Result, failure
 from reliability.world import ROOT, World
 
 
 @dataclass(frozen=True)
 class Plan:
-    """How much of each group a mode runs."""
+    """How much of each group a mode runs. ``signals``: ``(stage, signal)`` pairs; the quick plan
+    sends each signal once and interrupts each stage once."""
 
     kill_stages: tuple[str, ...]
     kills: int
     sweep: int
     concurrency: tuple[str, ...]
     limits: tuple[str, ...]
+    signals: tuple[tuple[str, str], ...] = signals.ALL
 
 
 QUICK = Plan(("shard", "flow", "segment", "evaluate-depth"), 1, 25, ("race-stage",),
-             ("root-under-file", "root-readonly", "disk-full-fsize"))
+             ("root-under-file", "root-readonly", "disk-full-fsize"), (("shard", "SIGINT"), ("segment", "SIGTERM")))
 FULL = Plan(("shard", "flow", "segment", "evaluate-depth", "train"), 10, 300,
             ("race-stage", "race-part", "held-lock"),
             ("root-under-file", "root-readonly", "disk-full-fsize", "disk-full-enospc"))
@@ -56,10 +59,10 @@ def commit() -> str:
 
 
 def _groups(world: World, plan: Plan, seed: int) -> dict[str, Callable[[], list[Result]]]:
-    from reliability import badinput, concurrency, corrupt, flips, hostile, integrity, kill, limits, security, signals
+    from reliability import badinput, concurrency, corrupt, flips, hostile, integrity, kill, limits, security
 
     def kills() -> list[Result]:
-        return kill.kill_cases(world, seed, plan.kill_stages, plan.kills) + signals.signal_cases(world, seed)
+        return kill.kill_cases(world, seed, plan.kill_stages, plan.kills) + signals.signal_cases(world, seed, plan.signals)
 
     def corruption() -> list[Result]:
         return (corrupt.corruption_cases(world, seed) + integrity.integrity_cases(world, seed)

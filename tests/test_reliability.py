@@ -54,7 +54,7 @@ def test_quick_suite_passes_every_case(tmp_path: Path) -> None:
     killed = {r["case"].rsplit("-", 1)[0] for r in rows if r["case"].startswith("kill-") and r["seed"] is not None}
     assert killed == {"kill-shard", "kill-flow", "kill-segment", "kill-evaluate-depth"}
     signalled = {r["case"] for r in rows if r["case"].startswith(("sigint-", "sigterm-"))}
-    assert signalled == {"sigint-shard", "sigterm-shard", "sigint-segment", "sigterm-segment"}
+    assert signalled == {"sigint-shard", "sigterm-segment"}  # the full suite sends both signals to both stages
     cases = {r["case"] for r in rows}  # issue #19: hostile input, integrity of what a stage reads, relocation
     assert {"input-yaml-alias-bomb", "input-yaml-duplicate-key", "input-velodyne-zero-byte", "input-all-frames-bad",
             "input-split-some-missing", "corrupt-meta-unreadable", "corrupt-input-flip", "corrupt-stale-downstream",
