@@ -54,6 +54,12 @@ PARAMS = {
                        "resume checkpoint both (0 = off, the paper)", minimum=0),
     "automask": Param(False, bool, "paper method: monodepth2's auto-mask inside every region's L_ph (pixels "
                       "the unwarped frame matches better, e.g. what moves with the camera, train nothing)"),
+    # keyed through _key_extra when set only: entries trained before it existed keep their keys
+    "flow_automask": Param(None, (float, type(None)), "paper method: an auto-mask for the DepthNet/PoseNet's L_flow "
+                           "with this margin (L_pe units): a pixel's L_flow counts only where the warped frame's "
+                           "error is at most the unwarped one's + margin, so what moves with the camera (a car "
+                           "ahead) is no longer dragged towards infinite depth, while textureless pixels (ties) "
+                           "keep L_flow (null = off, the paper)", minimum=0, keyed=False),
     "depth_input": Param("masked", str, "paper method: what the DepthNet sees: masked (the paper: each region's "
                          "masked copy) or full (one pass on the full frame, each region reads its pixels: "
                          "the context a region's depth needs, and fewer passes)", choices=("masked", "full")),
@@ -133,12 +139,14 @@ def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
 
 
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
+    margin = params.get("flow_automask")
+    extra: dict[str, Any] = {} if margin is None else {"flow_automask": float(margin)}
     if not params.get("init_checkpoint"):
-        return {}
+        return extra
     from jdof_pipe.cache.keys import sha256_file
     from jdof_pipe.train.init_weights import init_path
 
-    return {"init_checkpoint_sha256": sha256_file(init_path(params["init_checkpoint"], manifest))}
+    return {**extra, "init_checkpoint_sha256": sha256_file(init_path(params["init_checkpoint"], manifest))}
 
 
 def _run_part(ctx: Context, part: str, writer: PartWriter) -> None:

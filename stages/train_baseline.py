@@ -24,6 +24,7 @@ PARAMS = {**TRAIN_PARAMS, "method": Param("monodepth2", str, "the baseline: mono
                                           "auto-mask over t-1 and t+1, smoothness)", choices=("monodepth2",))}
 
 STAGE = dataclasses.replace(
-    TRAIN, name="train-baseline", version="1", params=PARAMS, params_from="train", not_inherited=("method", "mask_dynamic", "flow_weight", "flow_weight_warmup_epochs"),
+    TRAIN, name="train-baseline", version="1", params=PARAMS, params_from="train",
+    not_inherited=("method", "mask_dynamic", "flow_weight", "flow_weight_warmup_epochs", "flow_automask"),
     doc="the monodepth2 baseline at train's budget, on the same shards (evaluated as model monodepth2)",
 )

@@ -45,3 +45,23 @@ def test_evaluate_depth_has_no_baseline_without_the_stage(tmp_path: Path) -> Non
     m = load_manifest(_manifest(tmp_path, {"train": {"params": {"method": "paper"}}, "evaluate-depth": {}}),
                       reg, cache_root=tmp_path / "c")
     assert "baseline" not in resolve(m, reg)["evaluate-depth"].input_keys
+
+
+def test_flow_automask_keys_train_only_when_set(tmp_path: Path) -> None:
+    """Unset (the default) leaves train's key as it was before the switch existed; set, it changes
+    it, and the baseline (whose loss has no L_flow) neither inherits it nor changes its key."""
+    reg = Registry.from_entry_points()
+
+    def nodes(**train: object) -> dict:
+        folder = tmp_path / str(len(list(tmp_path.iterdir())))
+        folder.mkdir()
+        m = _manifest(folder, {"train": {"params": {"method": "paper", "epochs": 3, **train}},
+                               "train-baseline": {}, "evaluate-depth": {}})
+        return resolve(load_manifest(m, reg, cache_root=tmp_path / "c"), reg)
+
+    plain, unset, on, other = nodes(), nodes(flow_automask=None), nodes(flow_automask=0.02), nodes(flow_automask=0.05)
+    assert plain["train"].key == unset["train"].key
+    assert len({plain["train"].key, on["train"].key, other["train"].key}) == 3
+    assert "flow_automask" not in plain["train"].extra and on["train"].extra["flow_automask"] == 0.02
+    assert on["train-baseline"].params["flow_automask"] is None
+    assert on["train-baseline"].key == plain["train-baseline"].key

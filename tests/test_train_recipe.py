@@ -1,5 +1,5 @@
-"""The small-budget recipe's switches: auto-mask inside L_ph, depth trained by the static region
-only, the weight average (EMA) and the cosine lr schedule."""
+"""The small-budget recipe's switches: auto-mask inside L_ph and L_flow, depth trained by the static
+region only, the weight average (EMA) and the cosine lr schedule."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import torch
 from jdof_pipe.losses import JointLossConfig, build_region_batch, joint_objectives, masks_from_labels
 from jdof_pipe.losses.photometric import photometric_error, region_photometric_loss
 from jdof_pipe.models import JointNets, ModelConfig, joint_forward
+from jdof_pipe.models.joint import JointOutputs
 from jdof_pipe.train.checkpointing import final_payload
 from jdof_pipe.train.ema import WeightAverage, maybe_average
 from jdof_pipe.train.optim import cosine_factor
@@ -76,6 +77,69 @@ def test_automask_keeps_pixels_the_warp_explains() -> None:
     masked = float(region_photometric_loss(a, b, depth, depth, T, Ti, K1, mask, mask, automask=True))
     assert plain < 0.05
     assert masked <= plain + 1e-6
+
+
+def _camera_pair() -> tuple[JointOutputs, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """A scene the ego-motion explains except a "lead car" box that moves with the camera.
+
+    Frame t+1 is frame t shifted 2 px right (a translation along x at depth 5 m) except in rows
+    8-16, columns 16-32, where it equals frame t. Rows 20-28, columns 36-52 are textureless in both
+    frames. The outputs: depth 5 m everywhere (one scale), the pose that makes the 2 px shift.
+    Returns the outputs, both frames and the synthesised-flow target the 2 px shift gives."""
+    g = torch.Generator().manual_seed(5)
+    a = torch.rand(1, 3, H, W, generator=g)
+    a[:, :, 20:28, 36:52] = 0.5
+    b = torch.roll(a, shifts=2, dims=3)
+    b[:, :, 8:16, 16:32] = a[:, :, 8:16, 16:32]
+    b[:, :, 20:28, 36:52] = 0.5
+    cfg = JointLossConfig()
+    disp = torch.full((1, 1, H, W), (1 / 5.0 - 1 / cfg.max_depth) / (1 / cfg.min_depth - 1 / cfg.max_depth))
+    tx = 2.0 * 5.0 / float(K1[0, 0, 0])
+    out = JointOutputs(disp_t=[disp], disp_t1=[disp.clone()], pose_fwd=torch.tensor([[0, 0, 0, tx, 0, 0.0]]),
+                       pose_bwd=torch.tensor([[0, 0, 0, -tx, 0, 0.0]]), flows=[torch.zeros(1, 2, H, W)])
+    shift = torch.zeros(1, 2, H, W)
+    shift[:, 0] = 2.0
+    return out, a, b, shift
+
+
+def _flow_mask(out: JointOutputs, a: torch.Tensor, b: torch.Tensor, regions, cfg: JointLossConfig) -> torch.Tensor:
+    """``(H, W)`` bool: where the DepthNet/PoseNet's L_flow counts under ``cfg``."""
+    from jdof_pipe.geometry.pose import pose_vec_to_mat
+    from jdof_pipe.losses.photometric import bilateral_errors
+    from jdof_pipe.losses.routing import _flow_valid
+    from jdof_pipe.models.depth import disp_to_depth
+
+    depth = disp_to_depth(out.disp_t[0], cfg.min_depth, cfg.max_depth)[1]
+    e = bilateral_errors(a, b, depth, depth, pose_vec_to_mat(out.pose_fwd), pose_vec_to_mat(out.pose_bwd), K1,
+                         regions.masks_t, regions.masks_t1)
+    covered = torch.ones(1, 1, H, W, dtype=torch.bool)
+    return _flow_valid(covered, e, photometric_error(a, b).detach(), regions, cfg)[0, 0]
+
+
+def test_flow_automask_leaves_out_what_moves_with_the_camera() -> None:
+    """The target (say DIS) shows the lead-car box still and the textureless box 1 px off. Plain
+    L_flow counts both boxes; with flow_automask the lead car, which the ego warp explains worse
+    than no warp, is left out, while the textureless box (the two errors tie) and the rest of the
+    frame (the warp explains it) keep their L_flow."""
+    out, a, b, shift = _camera_pair()
+    regions = build_region_batch(a, b, masks_from_labels(torch.zeros(1, H, W, dtype=torch.long)))
+    target = shift.clone()
+    target[:, 0, 8:16, 16:32] = 0.0        # lead car: still in the target, 2 px off the synthesis
+    target[:, 0, 20:28, 36:52] = 1.0       # textureless: 1 px off
+    synth = joint_objectives(out, a, b, K1, regions, JointLossConfig()).synth_flow
+    assert torch.allclose(synth, shift, atol=1e-3)  # the pose and depth make the 2 px shift
+    plain = joint_objectives(out, a, b, K1, regions, JointLossConfig(), flow_target=target).terms["flow_dp"]
+    assert plain == pytest.approx((2.0 * 128 + 1.0 * 128) / (H * W), rel=1e-3)
+    cfg = JointLossConfig(flow_automask=0.02)
+    keep = _flow_mask(out, a, b, regions, cfg)
+    car, flat = keep[8:16, 16:32], keep[20:28, 36:52]
+    outside = keep.sum() - car.sum() - flat.sum()
+    assert car.float().mean() < 0.15 and flat.float().mean() > 0.98
+    assert outside / (H * W - 256) > 0.95
+    masked = joint_objectives(out, a, b, K1, regions, cfg, flow_target=target).terms["flow_dp"]
+    assert masked == pytest.approx(float(2.0 * car.sum() + 1.0 * flat.sum()) / float(keep.sum()), rel=1e-3)
+    # inside the textureless box the unwarped error is 0, a tie the strict auto-mask of L_ph drops
+    assert not (photometric_error(a, b)[0, 0, 21:27, 37:51] > 0).any()
 
 
 def _scene():

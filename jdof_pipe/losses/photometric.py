@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from torch import Tensor
 
 from jdof_pipe.geometry.warp import warp_by_depth_pose, warp_by_flow
@@ -27,6 +29,41 @@ def masked_mean(values: Tensor, weight: Tensor) -> Tensor:
     return num / den.clamp(min=1.0)
 
 
+@dataclass(frozen=True)
+class WarpErrors:
+    """Per item, all ``(N, 1, H, W)``: ``err_t`` = L_pe(I_t, I_t+1->t) and ``err_t1`` = L_pe(I_t+1,
+    I_t->t+1), and the weights each is averaged with, ``w_t`` / ``w_t1`` (the region's mask times
+    the warp's validity)."""
+
+    err_t: Tensor
+    err_t1: Tensor
+    w_t: Tensor
+    w_t1: Tensor
+
+
+def bilateral_errors(frames_t: Tensor, frames_t1: Tensor, depth_t: Tensor, depth_t1: Tensor,
+                     T_fwd: Tensor, T_bwd: Tensor, K: Tensor, mask_t: Tensor, mask_t1: Tensor,
+                     alpha: float = ALPHA) -> WarpErrors:
+    """Both directions' photometric error maps of every region item (inputs as
+    :func:`region_photometric_loss`)."""
+    warped_bwd, valid_bwd = warp_by_depth_pose(frames_t1, depth_t, T_fwd, K)     # I_{t+1 -> t}
+    warped_fwd, valid_fwd = warp_by_depth_pose(frames_t, depth_t1, T_bwd, K)     # I_{t -> t+1}
+    return WarpErrors(err_t=photometric_error(frames_t, warped_bwd, alpha),
+                      err_t1=photometric_error(frames_t1, warped_fwd, alpha),
+                      w_t=mask_t * valid_bwd, w_t1=mask_t1 * valid_fwd)
+
+
+def bilateral_loss(e: WarpErrors, identity: Tensor | None = None) -> Tensor:
+    """``(N,)``: the mean of each direction's error over its weights, summed; with ``identity``
+    (the unwarped error ``(N, 1, H, W)``, no gradient) monodepth2's auto-mask: a pixel counts only
+    where its warped error is below the unwarped one."""
+    w_t, w_t1 = e.w_t, e.w_t1
+    if identity is not None:
+        w_t = w_t * (e.err_t.detach() < identity).to(w_t.dtype)
+        w_t1 = w_t1 * (e.err_t1.detach() < identity).to(w_t1.dtype)
+    return masked_mean(e.err_t, w_t) + masked_mean(e.err_t1, w_t1)
+
+
 def region_photometric_loss(frames_t: Tensor, frames_t1: Tensor, depth_t: Tensor, depth_t1: Tensor,
                             T_fwd: Tensor, T_bwd: Tensor, K: Tensor, mask_t: Tensor, mask_t1: Tensor,
                             alpha: float = ALPHA, automask: bool = False,
@@ -44,16 +81,11 @@ def region_photometric_loss(frames_t: Tensor, frames_t1: Tensor, depth_t: Tensor
     ``identity`` ``(N, 1, H, W)``: the unwarped error ``L_pe(I_t, I_t+1)`` if the caller has it
     (it depends on neither depth nor pose, so one per sample serves every scale and region).
     """
-    warped_bwd, valid_bwd = warp_by_depth_pose(frames_t1, depth_t, T_fwd, K)     # I_{t+1 -> t}
-    warped_fwd, valid_fwd = warp_by_depth_pose(frames_t, depth_t1, T_bwd, K)     # I_{t -> t+1}
-    err_t = photometric_error(frames_t, warped_bwd, alpha)
-    err_t1 = photometric_error(frames_t1, warped_fwd, alpha)
-    w_t, w_t1 = mask_t * valid_bwd, mask_t1 * valid_fwd
-    if automask:
-        identity = (photometric_error(frames_t, frames_t1, alpha) if identity is None else identity).detach()
-        w_t = w_t * (err_t.detach() < identity).to(w_t.dtype)
-        w_t1 = w_t1 * (err_t1.detach() < identity).to(w_t1.dtype)
-    return masked_mean(err_t, w_t) + masked_mean(err_t1, w_t1)
+    e = bilateral_errors(frames_t, frames_t1, depth_t, depth_t1, T_fwd, T_bwd, K, mask_t, mask_t1, alpha)
+    if not automask:
+        return bilateral_loss(e)
+    identity = (photometric_error(frames_t, frames_t1, alpha) if identity is None else identity).detach()
+    return bilateral_loss(e, identity)
 
 
 def flow_photometric_loss(frames_t: Tensor, frames_t1: Tensor, flow: Tensor, alpha: float = ALPHA) -> Tensor:

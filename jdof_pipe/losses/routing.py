@@ -21,7 +21,7 @@ from torch import Tensor
 
 from jdof_pipe.geometry.pose import pose_vec_to_mat
 from jdof_pipe.losses.flow_loss import flow_epe_loss, multiscale_flow_loss, synthesize_flow
-from jdof_pipe.losses.photometric import ALPHA, photometric_error, region_photometric_loss
+from jdof_pipe.losses.photometric import ALPHA, WarpErrors, bilateral_errors, bilateral_loss, photometric_error
 from jdof_pipe.losses.regions import RegionBatch, composite, sum_over_regions
 from jdof_pipe.losses.smoothness import disparity_smoothness
 from jdof_pipe.models.depth import disp_to_depth
@@ -36,7 +36,12 @@ class JointLossConfig:
     ``dynamic_depth``: False = the dynamic regions' (1..k) L_ph and L_flow do not reach the DepthNet:
     a region with its own pose fixes its depth only up to scale, so those terms train the PoseNet
     and leave the depth of moving objects to what the DepthNet learns from static scenes. The
-    smoothness term (scale-free) still reaches it on every region."""
+    smoothness term (scale-free) still reaches it on every region.
+    ``flow_automask`` (None = off, the paper): the auto-mask for the DepthNet/PoseNet's L_flow, with
+    a margin m in L_pe units: a pixel's L_flow counts only where its warped error is at most the
+    unwarped one + m. What moves with the camera (a car ahead) is what the warp explains worse than
+    no warp; without this L_flow drags it towards infinite depth. The margin keeps textureless
+    pixels (road), where the two errors tie and L_flow is the only signal."""
 
     alpha: float = ALPHA
     flow_weight: float = 0.1
@@ -45,6 +50,7 @@ class JointLossConfig:
     max_depth: float = 100.0
     automask: bool = False
     dynamic_depth: bool = True
+    flow_automask: float | None = None
 
 
 @dataclass
@@ -63,6 +69,15 @@ def _static_only(depth: Tensor, regions: RegionBatch) -> Tensor:
     """``depth (N, 1, H, W)`` with the gradient of the dynamic items (region > 0) cut."""
     dynamic = (regions.region_index > 0).view(-1, 1, 1, 1)
     return torch.where(dynamic, depth.detach(), depth)
+
+
+def _flow_valid(covered: Tensor, errors: WarpErrors, identity: Tensor | None, regions: RegionBatch,
+                config: JointLossConfig) -> Tensor:
+    """``(B, 1, H, W)`` bool: where L_flow counts, ``covered`` less what ``flow_automask`` leaves out."""
+    if config.flow_automask is None or identity is None:
+        return covered
+    keep = (errors.err_t.detach() <= identity + config.flow_automask).to(identity.dtype)
+    return covered & (composite(keep, regions.masks_t, regions.sample_index, regions.batch_size) > 0)
 
 
 def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: Tensor,
@@ -84,8 +99,9 @@ def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: 
     if tuple(target.shape[-2:]) != (h, w):
         raise ValueError(f"finest flow is {tuple(target.shape[-2:])}, frames are {(h, w)}")
 
-    identity = (photometric_error(frames_t, frames_t1, config.alpha)[idx] if config.automask
-                else None)  # automask's unwarped error: one per sample for every scale and region
+    masks = config.automask or config.flow_automask is not None
+    identity = (photometric_error(frames_t, frames_t1, config.alpha)[idx].detach() if masks
+                else None)  # the auto-masks' unwarped error: one per sample for every scale and region
     ph_terms, fl_terms, sm_terms = [], [], []
     depth0 = synth0 = None
     for s, (d_t, d_t1) in enumerate(zip(out.disp_t, out.disp_t1)):
@@ -95,12 +111,12 @@ def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: 
         _, depth_t1 = disp_to_depth(up_t1, config.min_depth, config.max_depth)
         if not config.dynamic_depth:
             depth_t, depth_t1 = _static_only(depth_t, regions), _static_only(depth_t1, regions)
-        per_item = region_photometric_loss(ft, ft1, depth_t, depth_t1, T_fwd, T_bwd, Kn,
-                                           regions.masks_t, regions.masks_t1, config.alpha, config.automask,
-                                           identity)
+        errors = bilateral_errors(ft, ft1, depth_t, depth_t1, T_fwd, T_bwd, Kn, regions.masks_t,
+                                  regions.masks_t1, config.alpha)
+        per_item = bilateral_loss(errors, identity if config.automask else None)
         ph_terms.append(sum_over_regions(per_item, idx, b).mean())
         synth = synthesize_flow(depth_t, T_fwd, Kn, regions.masks_t, idx, b)
-        fl_terms.append(flow_epe_loss(synth, target, covered))
+        fl_terms.append(flow_epe_loss(synth, target, _flow_valid(covered, errors, identity, regions, config)))
         if config.smoothness_weight > 0:
             img = F.interpolate(regions.images_t, size=d_t.shape[-2:], mode="area")
             sm_terms.append(disparity_smoothness(d_t, img) / (2 ** s))

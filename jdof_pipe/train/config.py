@@ -56,6 +56,7 @@ class TrainConfig:
     lr_schedule: str
     ema_decay: float
     automask: bool
+    flow_automask: float | None
     dynamic_depth: bool
     refresh_mode: str | None
     depth_input: str
@@ -112,4 +113,5 @@ class TrainConfig:
         weight = self.flow_weight if epoch is None else self.flow_weight_at(epoch)
         return JointLossConfig(flow_weight=weight, smoothness_weight=self.smoothness_weight,
                                min_depth=self.models.min_depth, max_depth=self.models.max_depth,
-                               automask=self.automask, dynamic_depth=self.dynamic_depth)
+                               automask=self.automask, dynamic_depth=self.dynamic_depth,
+                               flow_automask=self.flow_automask)
