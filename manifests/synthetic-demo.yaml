@@ -51,12 +51,15 @@ stages:
     # of the 208x64 training size, ~6x smaller than at the paper's 1216x352): at the paper's 0.1 one
     # training seed in three collapsed to a constant depth. No refresh: the masks a refresh can make
     # at this budget are worse than the DIS ones (rigid mode: precision 0.1). 16 epochs, not 12, since
-    # the step became 1.4x faster: all and static AbsRel better on each of three seeds.
+    # the step became 1.4x faster: all and static AbsRel better on each of three seeds. flow_automask
+    # 0.02: L_flow also leaves out what the warp explains worse than no warp (a car ahead moving with
+    # the camera, which it otherwise drags towards infinite depth): moving-object AbsRel lower on each
+    # of three seeds.
     params: {method: paper, models: demo, epochs: 16, max_steps_per_epoch: null, batch_size: 4, lr_depth: 0.001,
              lr_pose: 0.001, lr_flow: 0.001, lr_schedule: cosine, ema_decay: 0.99, refresh_every: 0,
              num_workers: 1, checkpoint_every: 0, max_regions: 3, flow_target: initial, flownet_init: pretrain,
-             depth_hold_steps: 10, automask: true, depth_input: full, dynamic_depth: false, smoothness_weight: 0.001,
-             flow_weight: 0.3}
+             depth_hold_steps: 10, automask: true, flow_automask: 0.02, depth_input: full, dynamic_depth: false,
+             smoothness_weight: 0.001, flow_weight: 0.3}
     resources: {cpus: 2, gpus: 0, mem: 8G, time: "01:00:00"}
   train-baseline:
     # monodepth2 with train's params (epochs, steps, batch, lr, EMA, widths, seed offset): the
