@@ -17,8 +17,8 @@ from reliability.kill import StageKills, run_watched
 from reliability.record import Result, derive_seed
 from reliability.world import World
 
-CASES = ((signal.SIGINT, True), (signal.SIGTERM, False))
-ALL = (("shard", "SIGINT"), ("shard", "SIGTERM"), ("segment", "SIGINT"), ("segment", "SIGTERM"))
+CASES = {"SIGINT": (signal.SIGINT, True), "SIGTERM": (signal.SIGTERM, False)}   # name: (signal, to the group)
+ALL = tuple((stage, name) for stage in ("shard", "segment") for name in CASES)
 
 
 def _stderr_lines(err: str) -> list[str]:
@@ -59,5 +59,4 @@ def signal_case(world: World, stage: str, sig: int, group: bool, base_seed: int)
 
 def signal_cases(world: World, base_seed: int, which: tuple[tuple[str, str], ...] = ALL) -> list[Result]:
     """One case per ``(stage, signal name)`` of ``which``."""
-    return [signal_case(world, stage, sig, group, base_seed) for stage, name in which
-            for sig, group in CASES if sig.name == name]
+    return [signal_case(world, stage, *CASES[name], base_seed) for stage, name in which]

@@ -62,7 +62,8 @@ def _groups(world: World, plan: Plan, seed: int) -> dict[str, Callable[[], list[
     from reliability import badinput, concurrency, corrupt, flips, hostile, integrity, kill, limits, security
 
     def kills() -> list[Result]:
-        return kill.kill_cases(world, seed, plan.kill_stages, plan.kills) + signals.signal_cases(world, seed, plan.signals)
+        return (kill.kill_cases(world, seed, plan.kill_stages, plan.kills)
+                + signals.signal_cases(world, seed, plan.signals))
 
     def corruption() -> list[Result]:
         return (corrupt.corruption_cases(world, seed) + integrity.integrity_cases(world, seed)

@@ -74,8 +74,9 @@ def _static_only(depth: Tensor, regions: RegionBatch) -> Tensor:
 def _flow_valid(covered: Tensor, errors: WarpErrors, identity: Tensor | None, regions: RegionBatch,
                 config: JointLossConfig) -> Tensor:
     """``(B, 1, H, W)`` bool: where L_flow counts, ``covered`` less what ``flow_automask`` leaves out."""
-    if config.flow_automask is None or identity is None:
+    if config.flow_automask is None:
         return covered
+    assert identity is not None  # joint_objectives computes it whenever flow_automask is set
     keep = (errors.err_t.detach() <= identity + config.flow_automask).to(identity.dtype)
     return covered & (composite(keep, regions.masks_t, regions.sample_index, regions.batch_size) > 0)
 
