@@ -5,7 +5,9 @@ Inputs:    ``flow`` -> the ``flow`` stage's entry; through its recorded ``shards
            when that shard entry's dataset is the ``synth`` stage's world, the world's exact GT.
 Params:    ``mode`` (``paper``: the paper's edge-based segmentation; ``residual``: remove the dominant
            ego-motion first, with the sample's K at the flow's resolution; ``hybrid``: both;
-           ``rigid``: where the flow disagrees with the flow entry's ``rigid`` arrays, the rigid
+           ``contact``: the paper's regions where the flow, read as a static point under the
+           fitted ego-motion, floats above the ground or sinks below it
+           (:mod:`jdof_pipe.segmentation.contact`); ``rigid``: where the flow disagrees with the flow entry's ``rigid`` arrays, the rigid
            flow of a checkpoint's depth and pose, :mod:`jdof_pipe.segmentation.rigid`),
            ``min_area`` (px at 352x1216, scaled with the image area), ``threshold``, and for
            ``rigid`` mode ``rigid_px`` and ``rigid_ratio`` (keyed only in that mode).
@@ -34,8 +36,9 @@ from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
 
 RIGID_PARAMS = ("rigid_px", "rigid_ratio")
 PARAMS = {
-    "mode": Param("paper", str, "segmentation mode (hybrid: paper regions plus residual-motion regions; rigid: "
-                  "flow vs the flow entry's rigid flow of depth + pose)", choices=("paper", "residual", "hybrid", "rigid")),
+    "mode": Param("paper", str, "segmentation mode (hybrid: paper regions plus residual-motion regions; contact: "
+                  "paper regions where the flow puts a point off the ground; rigid: flow vs the flow entry's "
+                  "rigid flow of depth + pose)", choices=("paper", "residual", "hybrid", "rigid", "contact")),
     "min_area": Param(3000, int, "minimum region area in px at 352x1216 (scaled with the image area)", minimum=0),
     "threshold": Param(0.5, float, "flow-gradient threshold in px/px (3x3 Sobel / 8)", minimum=0),
     # keyed through _key_extra in rigid mode only: the other modes' entries keep their keys

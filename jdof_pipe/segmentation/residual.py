@@ -35,14 +35,16 @@ from jdof_pipe.segmentation.moving import grid_mean, moving_labels
 from jdof_pipe.segmentation.smooth import smooth_flow
 
 
-def residual_field(flow: np.ndarray, ego: EgoMotion, offset: float = 0.0,
-                   scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """Distance (px) from each flow end point to the positions static points can reach.
+def static_positions(flow: np.ndarray, ego: EgoMotion, offset: float = 0.0,
+                     scale: float = 1.0) -> tuple[np.ndarray, ...]:
+    """Each flow end point against the half line of the positions static points can reach.
 
     flow: ``(h, w, 2)`` float32 sampled at pixels ``x = offset + scale * j``, ``y = offset + scale * i``
-    of the image ``ego`` was fitted on (flow in that image's px). Returns ``(residual, parallax)``,
-    both ``(h, w)`` float32: the distance, and ``|x' - h|``, the flow left after removing the
-    rotation (the residual never exceeds it).
+    of the image ``ego`` was fitted on (flow in that image's px). Returns ``(ax, ay, gx, gy, beta,
+    den)``, each ``(h, w)`` float32: ``a = x' - h`` (the flow left after removing the rotation), the
+    half line's direction ``g``, the static point's ``beta = 1 / Z'`` (>= 0, units of ``|t| = 1``;
+    the end point's projection onto the half line) and ``den = (R K^-1 x)_z`` (so a static point's
+    depth in frame t is ``Z = (1 / beta - t_z) / den``).
     """
     h, w = flow.shape[:2]
     xs = (offset + scale * np.arange(w, dtype=np.float32))[None, :]
@@ -60,6 +62,18 @@ def residual_field(flow: np.ndarray, ego: EgoMotion, offset: float = 0.0,
     gg = gx * gx + gy * gy
     beta = (ax * gx + ay * gy) / np.maximum(gg, np.float32(1e-12))
     beta = np.maximum(beta, np.float32(0.0))  # static points only move away from h along g
+    return ax, ay, gx, gy, beta, np.broadcast_to(den, beta.shape)
+
+
+def residual_field(flow: np.ndarray, ego: EgoMotion, offset: float = 0.0,
+                   scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (px) from each flow end point to the positions static points can reach.
+
+    flow: ``(h, w, 2)`` float32, sampled as in :func:`static_positions`. Returns ``(residual,
+    parallax)``, both ``(h, w)`` float32: the distance, and ``|x' - h|``, the flow left after
+    removing the rotation (the residual never exceeds it).
+    """
+    ax, ay, gx, gy, beta, _ = static_positions(flow, ego, offset, scale)
     rx = ax - beta * gx
     ry = ay - beta * gy
     return np.sqrt(rx * rx + ry * ry), np.sqrt(ax * ax + ay * ay)

@@ -15,6 +15,10 @@ cannot see.
 ``mode="hybrid"`` is the union (:mod:`.hybrid`): the paper's regions plus the residual mode's
 moving regions where the paper saw nothing.
 
+``mode="contact"`` keeps the paper's regions only where the flow, read as a static point under
+the fitted ego-motion, stands off the ground (:mod:`.contact`): a car floating above the road
+(oncoming) or a point beyond it (a car ahead at our speed).
+
 ``mode="rigid"`` compares the flow with a given rigid flow (``rigid=``: the flow the current depth
 and pose give a static scene, :mod:`.rigid`): what disagrees by more than ``rigid_px`` and
 ``rigid_ratio`` times the rigid flow is moving.
@@ -42,7 +46,7 @@ from jdof_pipe.segmentation.workspace import workspace
 
 REFERENCE_SHAPE = (352, 1216)
 PAPER_MIN_AREA = 3000
-MODES = ("paper", "residual", "hybrid", "rigid")
+MODES = ("paper", "residual", "hybrid", "rigid", "contact")
 
 
 def effective_min_area(shape: tuple[int, ...], min_area: float | None = None) -> float:
@@ -95,17 +99,17 @@ def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None
     1..k by decreasing area. Label 0 is the primary (static) region: in ``paper`` mode the largest
     region, in ``residual`` mode every pixel the fitted ego-motion explains (connected or not), in
     ``hybrid`` mode the paper's, less the residual moving regions added, in ``rigid`` mode every
-    pixel the rigid flow explains.
+    pixel the rigid flow explains, in ``contact`` mode every pixel outside the kept parts.
     Every pixel has a label: outline pixels join their nearest region, regions under the minimum
     area merge into the neighbour they share the longest border with.
 
-    mode: ``"paper"``, ``"residual"``, ``"hybrid"`` or ``"rigid"`` (module docstring). min_area: px
+    mode: ``"paper"``, ``"residual"``, ``"hybrid"``, ``"rigid"`` or ``"contact"`` (module docstring). min_area: px
     at 352 x 1216, None = 3000, scaled by ``H * W / (352 * 1216)``. threshold: flow-gradient threshold in px/px
     (3x3 Sobel / 8) in ``paper`` mode. kernels: the mean-filter sizes, bridge: outline gaps up to
     about this many px are closed, block: the labelling grid (2 = 2x2 blocks; 1 = per pixel), all
     three in px of a 1216 px wide image, scaled by ``scale`` (None = ``W / 1216``; 1 = use them
     as given). K: ``(3, 3)``
-    intrinsics at this resolution for ``residual`` mode (None: a KITTI-like guess from the size).
+    intrinsics at this resolution for ``residual``, ``hybrid`` and ``contact`` mode (None: a KITTI-like guess from the size).
     residual_threshold, residual_ratio: ``residual`` mode calls a pixel moving when the flow no
     static point explains exceeds this many px and this fraction of the rotation-free flow.
     rigid: ``(H, W, 2)`` float32 rigid flow t -> t+1 (px) for ``rigid`` mode; rigid_px (px of a 1216
@@ -119,7 +123,7 @@ def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None
     if mode == "rigid":
         rigid = _check_rigid(rigid, flow.shape, rigid_px, rigid_ratio)
         return segment_rigid(flow, rigid, area, px=rigid_px * s, ratio=rigid_ratio, bridge=bridge, block=block)
-    if mode != "paper":
+    if mode in ("residual", "hybrid"):
         from jdof_pipe.segmentation.residual import segment_residual
 
         moving = segment_residual(flow, area, K=K, kernels=kernels, threshold=residual_threshold,
@@ -129,6 +133,12 @@ def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None
     ws = workspace(*flow.shape[:2])
     core = core_mask(smooth_flow(flow, kernels, out=ws.smoothed), threshold, ws)
     labels = label_regions(core, area, bridge=bridge, block=block)
+    if mode == "contact":
+        from jdof_pipe.segmentation.contact import contact_filter
+        from jdof_pipe.segmentation.egomotion import fit_egomotion, guess_intrinsics
+
+        Kc = guess_intrinsics(*flow.shape[:2]) if K is None else np.asarray(K, np.float64)
+        return contact_filter(labels, flow, fit_egomotion(ws.smoothed, Kc), area)
     if mode == "hybrid":
         from jdof_pipe.segmentation.hybrid import combine
 

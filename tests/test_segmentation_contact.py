@@ -1,0 +1,72 @@
+"""``segment_motion(mode="contact")``: apparent heights from flow + ego-motion + the fitted ground."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from jdof_pipe.segmentation import segment_motion
+from jdof_pipe.segmentation.contact import apparent_height
+from jdof_pipe.segmentation.egomotion import fit_egomotion
+from tests.scenes import Box, Scene, assert_valid_labels, make_scene
+
+CAM_H = 1.65
+ONCOMING = Box(-3.5, -1.5, 0.15, CAM_H, 14.0, move=(0.0, 0.0, -1.0))   # closes at our speed: k = 2
+LEAD = Box(0.6, 2.6, 0.2, CAM_H, 12.0, move=(0.0, 0.0, 1.0))          # keeps our speed: no parallax
+PARKED = Box(3.5, 5.5, 0.15, CAM_H, 9.0)                               # static, on the road
+SIGN = Box(-1.2, 1.2, -1.5, -0.3, 7.0)                                 # static, 1.95-3.15 m up
+
+
+@pytest.fixture(scope="module")
+def street() -> Scene:
+    return make_scene(h=128, w=416, boxes=(ONCOMING, LEAD, PARKED), cam_h=CAM_H)
+
+
+def _bottom(mask: np.ndarray) -> np.ndarray:
+    rows = np.nonzero(mask.any(axis=1))[0]
+    return mask & (np.arange(mask.shape[0])[:, None] >= rows.max() - 1)
+
+
+def _top(mask: np.ndarray) -> np.ndarray:
+    rows = np.nonzero(mask.any(axis=1))[0]
+    return mask & (np.arange(mask.shape[0])[:, None] <= rows.min() + 1)
+
+
+def test_apparent_height_is_the_height_of_static_points(street: Scene) -> None:
+    ego = fit_egomotion(street.flow, street.K)
+    q = apparent_height(street.flow, ego, np.zeros(street.flow.shape[:2], np.uint8))
+    oncoming, lead, parked = street.masks
+    road = np.zeros_like(lead)
+    road[100:, 150:260] = True                                       # (the facades meet it further out)
+    assert not (road & np.any(street.masks, axis=0)).any()
+    assert np.nanmax(np.abs(q[road])) < 0.03                        # the road is the ground
+    assert abs(np.nanmedian(q[_bottom(parked)])) < 0.05             # wheels on the road
+    top = (CAM_H - PARKED.y0) / CAM_H                                # 0.909: its roof's real height
+    # (0.855: the RANSAC plane's 15 % tolerance lets the facades' lowest pixels tilt it a little)
+    assert np.nanmedian(q[_top(parked)]) == pytest.approx(top, abs=0.07)
+    # k = 2: the oncoming car looks twice as near, its wheels float at 1 - 1/k
+    assert np.nanmedian(q[_bottom(oncoming)]) == pytest.approx(0.5, abs=0.03)
+    assert (q[lead] < -3.0).all()                                   # far beyond the road under it
+    assert np.isnan(q[:40]).all()                                   # above the horizon: no ground
+
+
+def test_contact_keeps_the_oncoming_car_and_drops_a_static_sign() -> None:
+    s = make_scene(h=128, w=416, boxes=(ONCOMING, SIGN), cam_h=CAM_H)
+    oncoming, sign = s.masks
+    paper = segment_motion(s.flow, mode="paper", K=s.K)
+    # the paper's edge method outlines both: any flow discontinuity does
+    assert ((paper > 0) & oncoming).sum() > 0.9 * oncoming.sum()
+    assert ((paper > 0) & sign).sum() > 0.9 * sign.sum()
+    labels = segment_motion(s.flow, mode="contact", K=s.K)
+    assert_valid_labels(labels, s.flow.shape[:2])
+    assert ((labels > 0) & oncoming).sum() > 0.9 * oncoming.sum()
+    assert ((labels > 0) & sign).sum() < 0.05 * sign.sum()          # 1.2-1.9 camera heights up
+    assert ((labels > 0) & ~oncoming).sum() < 0.1 * oncoming.sum()
+
+
+def test_contact_without_translation_returns_the_paper_regions() -> None:
+    s = make_scene(h=128, w=416, boxes=(Box(-3.5, -1.5, 0.15, CAM_H, 14.0, move=(0.5, 0.0, 0.0)),),
+                   forward=0.0, yaw=0.01, cam_h=CAM_H)
+    paper = segment_motion(s.flow, mode="paper", K=s.K)
+    assert paper.max() >= 1
+    np.testing.assert_array_equal(segment_motion(s.flow, mode="contact", K=s.K), paper)
