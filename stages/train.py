@@ -93,7 +93,7 @@ PARAMS = {
     "refresh_mode": Param(None, (str, type(None)), "segment mode of the mask refresh (null: the manifest's segment "
                           "params; rigid: the FlowNet's flow against the rigid flow of the current DepthNet + "
                           "PoseNet, which needs depth and pose that have learned)",
-                          choices=(None, "paper", "residual", "hybrid", "rigid")),
+                          choices=(None, "paper", "residual", "hybrid", "rigid", "contact")),
     "refresh_every": Param(10, int, "refresh the masks from the current FlowNet every N epochs (0 = never)",
                            minimum=0),
     "checkpoint_every": Param(200, int, "work checkpoint every N steps (0 = only at epoch ends)", minimum=0,
