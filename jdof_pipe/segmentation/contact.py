@@ -46,6 +46,7 @@ GROUND_TOL = 0.15                  # RANSAC inlier: within 15 % of the plane's i
 HORIZON = 0.05                     # no test where g < 5 % of the image's largest g (near the horizon)
 VOTE = 5
 _ITERS = 200
+_SAMPLE = 6000                     # pixels scored per RANSAC plane (all of them at 208x64)
 
 
 def inverse_depth(flow: np.ndarray, ego: EgoMotion) -> tuple[np.ndarray, np.ndarray]:
@@ -78,8 +79,9 @@ def fit_ground(inv_z: np.ndarray, rx: np.ndarray, ry: np.ndarray, use: np.ndarra
     """RANSAC fit of ``inv_z = a rx + b ry + c`` over the pixels ``use`` (``(H, W)`` bool).
 
     Only planes below the camera (``b > 0``: the inverse depth grows downwards) are accepted; the
-    plane with the most inliers (within :data:`GROUND_TOL` of its value) is refitted to them by least
-    squares. Returns ``(a, b, c)`` float64, or None with fewer than 30 pixels or no plane found.
+    plane with the most inliers (within :data:`GROUND_TOL` of its value) among at most
+    :data:`_SAMPLE` evenly spaced pixels is refitted by least squares to its inliers among all of
+    them. Returns ``(a, b, c)`` float64, or None with fewer than 30 pixels or no plane found.
     Deterministic (a fixed seed).
     """
     ys, xs = np.nonzero(use)
@@ -87,23 +89,25 @@ def fit_ground(inv_z: np.ndarray, rx: np.ndarray, ry: np.ndarray, use: np.ndarra
         return None
     A = np.stack([rx[ys, xs], ry[ys, xs], np.ones(ys.size, np.float32)], axis=1).astype(np.float64)
     z = inv_z[ys, xs].astype(np.float64)
+    sub = np.linspace(0, z.size - 1, min(z.size, _SAMPLE)).astype(np.int64)
+    As, zs = A[sub], z[sub]
     rng = np.random.default_rng(seed)
     best, best_n = None, 0
     for _ in range(_ITERS):
-        idx = rng.choice(z.size, 3, replace=False)
-        if abs(np.linalg.det(A[idx])) < 1e-12:
+        idx = rng.choice(zs.size, 3, replace=False)
+        if abs(np.linalg.det(As[idx])) < 1e-12:
             continue
-        p = np.linalg.solve(A[idx], z[idx])
+        p = np.linalg.solve(As[idx], zs[idx])
         if p[1] <= 0:
             continue
-        pred = A @ p
-        inl = np.abs(z - pred) < GROUND_TOL * np.abs(pred)
-        n = int(np.count_nonzero(inl))
+        n = int(np.count_nonzero(np.abs(zs - As @ p) < GROUND_TOL * np.abs(As @ p)))
         if n > best_n:
-            best, best_n = inl, n
+            best, best_n = p, n
     if best is None or best_n < 3:
         return None
-    return np.linalg.lstsq(A[best], z[best], rcond=None)[0]
+    pred = A @ best
+    inl = np.abs(z - pred) < GROUND_TOL * np.abs(pred)
+    return np.linalg.lstsq(A[inl], z[inl], rcond=None)[0]
 
 
 def apparent_height(flow: np.ndarray, ego: EgoMotion, paper: np.ndarray) -> np.ndarray | None:
