@@ -6,14 +6,16 @@ import numpy as np
 import pytest
 
 from jdof_pipe.segmentation import segment_motion
-from jdof_pipe.segmentation.contact import apparent_height
+from jdof_pipe.segmentation.contact import apparent_height, contact_filter
 from jdof_pipe.segmentation.egomotion import fit_egomotion
+from jdof_pipe.segmentation.segment import effective_min_area
 from tests.scenes import Box, Scene, assert_valid_labels, make_scene
 
 CAM_H = 1.65
 ONCOMING = Box(-3.5, -1.5, 0.15, CAM_H, 14.0, move=(0.0, 0.0, -1.0))   # closes at our speed: k = 2
 LEAD = Box(0.6, 2.6, 0.2, CAM_H, 12.0, move=(0.0, 0.0, 1.0))          # keeps our speed: no parallax
 PARKED = Box(3.5, 5.5, 0.15, CAM_H, 9.0)                               # static, on the road
+NEAR_PARKED = Box(2.0, 4.0, 0.15, CAM_H, 6.0)                          # static, on the road, 6 m
 SIGN = Box(-1.2, 1.2, -1.5, -0.3, 7.0)                                 # static, 1.95-3.15 m up
 
 
@@ -62,6 +64,22 @@ def test_contact_keeps_the_oncoming_car_and_drops_a_static_sign() -> None:
     assert ((labels > 0) & oncoming).sum() > 0.9 * oncoming.sum()
     assert ((labels > 0) & sign).sum() < 0.05 * sign.sum()          # 1.2-1.9 camera heights up
     assert ((labels > 0) & ~oncoming).sum() < 0.1 * oncoming.sum()
+
+
+def test_contact_drops_a_region_that_stands_on_the_ground() -> None:
+    s = make_scene(h=128, w=416, boxes=(ONCOMING, NEAR_PARKED), cam_h=CAM_H)
+    oncoming, parked = s.masks
+    paper = segment_motion(s.flow, mode="paper", K=s.K)
+    assert ((paper > 0) & parked).sum() > 0.9 * parked.sum()         # a depth edge: outlined
+    ego, area = fit_egomotion(s.flow, s.K), effective_min_area(s.flow.shape)
+    # its roof and doors stand 0.3-0.9 camera heights up, as an oncoming car's body seems to:
+    # the pixel test alone keeps most of it ...
+    pixels_only = contact_filter(paper, s.flow, ego, area, stand=np.inf)
+    assert ((pixels_only > 0) & parked).sum() > 0.5 * parked.sum()
+    # ... but its region also holds its lower part, down to the road, and a floating car's does not
+    labels = contact_filter(paper, s.flow, ego, area)
+    assert ((labels > 0) & parked).sum() == 0
+    assert ((labels > 0) & oncoming).sum() > 0.9 * oncoming.sum()
 
 
 def test_contact_without_translation_returns_the_paper_regions() -> None:

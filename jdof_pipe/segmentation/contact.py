@@ -22,14 +22,20 @@ A static point seen at that pixel stands ``H = h (1 - g Z)`` above the ground; t
 Inside each region the paper's edge method finds (:mod:`.regions`), a pixel is kept as moving when
 ``lo <= q <= hi`` (a car's body floating above its wheels' ground) or ``q < below`` (far beyond
 the ground under it); a 5x5 majority vote removes speckle, and what is left of a region becomes a
-dynamic region when it keeps the minimum area. ``below`` is far from 0 (-3: four times farther
-than the ground) because a flow that under-reads a large displacement (the near field, a border)
-also reads as "beyond the ground". What this cannot see: a car approaching slower than about a
-third of our speed (its wheels float below ``lo``), and static pixels that really stand at car
-height (the middle of a facade or a tree inside a paper region stay dynamic). Above the horizon
-(``g <= 0``: no ground there) nothing is kept. Without translation (a still or purely turning
-camera) or without a ground fit there are no depths, and the paper's regions are returned as
-they are.
+dynamic region when it keeps the minimum area. A region that *stands* on the ground keeps only its
+``q < below`` part: a static object rises from the road, so its pixels hold every height from 0 up
+(one reaching the horizon has about ``0.25 / 0.7`` as many pixels at ``0.05 <= q < lo`` as at
+``lo <= q <= hi``; a shorter one more), while a floating car has none below its wheels; a region
+stands when it has ``stand`` (0.25) times as many such low pixels as floating ones. ``below`` is
+far from 0 (-3: four times farther than the ground) because a flow that under-reads a large
+displacement (the near field, a border) also reads as "beyond the ground".
+
+What this cannot see: a car approaching slower than about a third of our speed (its wheels float
+below ``lo``), a car whose region also holds enough road or kerb at low heights (it reads as
+standing), and static pixels at car height whose region holds none of their lower part (the middle
+of a facade or a hedge cut off by the region's outline). Above the horizon (``g <= 0``: no ground
+there) nothing is kept. Without translation (a still or purely turning camera) or without a
+ground fit there are no depths, and the paper's regions are returned as they are.
 """
 
 from __future__ import annotations
@@ -41,6 +47,8 @@ from jdof_pipe.segmentation.egomotion import EgoMotion
 from jdof_pipe.segmentation.regions import sort_by_area
 
 LOW, HIGH, BELOW = 0.3, 1.0, -3.0   # apparent heights in camera heights (module docstring)
+GROUND_Q = 0.05                    # a region's "low" pixels: GROUND_Q <= q < LOW (above the road's noise)
+STAND = 0.25                       # standing: low pixels >= STAND x floating ones (module docstring)
 GROUND_ROWS = 0.4                  # the ground is fitted on the image's lowest 40 % of rows
 GROUND_TOL = 0.15                  # RANSAC inlier: within 15 % of the plane's inverse depth
 HORIZON = 0.05                     # no test where g < 5 % of the image's largest g (near the horizon)
@@ -131,8 +139,18 @@ def apparent_height(flow: np.ndarray, ego: EgoMotion, paper: np.ndarray) -> np.n
     return q
 
 
+def standing_regions(paper: np.ndarray, floats: np.ndarray, low: np.ndarray, stand: float) -> np.ndarray:
+    """``(256,)`` bool per label of ``paper`` ``(H, W)`` uint8: the regions with at least ``stand``
+    times as many ``low`` pixels as ``floats`` pixels (both ``(H, W)`` bool); label 0 never."""
+    n_float = np.bincount(paper[floats], minlength=256)
+    n_low = np.bincount(paper[low], minlength=256)
+    out = n_low >= stand * np.maximum(n_float, 1)
+    out[0] = False
+    return out
+
+
 def contact_filter(paper: np.ndarray, flow: np.ndarray, ego: EgoMotion, min_area: float,
-                   low: float = LOW, high: float = HIGH, below: float = BELOW) -> np.ndarray:
+                   low: float = LOW, high: float = HIGH, below: float = BELOW, stand: float = STAND) -> np.ndarray:
     """The paper's labels ``(H, W)`` uint8 -> the parts of their regions that float or sink (module
     docstring), ``(H, W)`` uint8, 0 = static, 1..k by decreasing area. flow ``(H, W, 2)`` float32;
     min_area in px of this image."""
@@ -140,7 +158,9 @@ def contact_filter(paper: np.ndarray, flow: np.ndarray, ego: EgoMotion, min_area
     if q is None:
         return paper
     with np.errstate(invalid="ignore"):
-        moving = ((q >= low) & (q <= high)) | (q < below)
+        floats = (q >= low) & (q <= high)
+        ground = (q >= GROUND_Q) & (q < low)
+        moving = (floats & ~standing_regions(paper, floats, ground, stand)[paper]) | (q < below)
     moving = cv2.medianBlur(moving.astype(np.uint8) * np.uint8(255), VOTE) > 0
     kept = np.where(moving, paper, np.uint8(0)).astype(np.uint8)
     area = np.bincount(kept.ravel(), minlength=256)
