@@ -52,3 +52,40 @@ def test_overtaking_car_is_a_dynamic_region(dis_flow: np.ndarray, mode: str) -> 
     assert row["mean_u"] < 0 < float(np.median(dis_flow[100:170, 700:1200, 0]))  # against the stream
     if mode == "residual":  # the static scene (trees, poles) leaves no residual: few regions
         assert labels.max() <= 3
+
+
+def test_contact_mode_on_drive_0013_keeps_the_car_and_drops_the_left_near_field(
+        real_data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # issue 18's KITTI check through the real stages: manifests/kitti-sample.yaml (frames 1-3 at
+    # 1216x352, DIS medium, K from the shard) with the segment stage in contact mode
+    import json
+
+    import yaml
+
+    from jdof_pipe.manifest import load_manifest
+    from jdof_pipe.npzio import load_npz
+    from jdof_pipe.registry import Registry
+    from jdof_pipe.resolve import resolve
+    from jdof_pipe.runner import run
+
+    root = Path(__file__).resolve().parents[1] / "manifests"
+    body = yaml.safe_load((root / "kitti-sample.yaml").read_text())
+    body["splits"] = {k: str(root / v) for k, v in body["splits"].items()}
+    body["stages"]["segment"]["params"]["mode"] = "contact"
+    body["cache_root"] = str(tmp_path / "cache")
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(body))
+    monkeypatch.setenv("JDOF_REAL_DATA", str(real_data))
+    reg = Registry.from_entry_points()
+    man = load_manifest(tmp_path / "m.yaml", reg)
+    run(man, reg, ["segment"], workers=1, echo=lambda _: None)
+    entry = resolve(man, reg)["segment"].entry
+    labels = {k: v for f in sorted(entry.path.glob("labels/*.npz")) for k, v in load_npz(f).items()}
+    assert len(labels) == 3 and json.loads(entry.file("summary.json").read_text())["mode"] == "contact"
+    left = 0
+    for key, lab in sorted(labels.items()):
+        body_px = lab[CAR_BODY]
+        assert (body_px > 0).mean() > 0.9, key                       # the overtaking car, every frame
+        left += sum(np.nonzero(lab == r)[1].mean() < 608 for r in range(1, int(lab.max()) + 1))
+    # paper mode: 12 of 21 regions on the left half; contact: 1 (the tree at the left border in
+    # frame 3, whose DIS flow points towards the focus of expansion; docs/EXPERIMENTS.md)
+    assert left <= 1
