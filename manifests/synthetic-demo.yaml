@@ -32,7 +32,9 @@ stages:
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
   segment:
     # the paper's edge method on the DIS flow: recall 0.72, precision 0.57 of the moving objects with
-    # >= 4 px own motion (summary.json quality; jdof-pipe results)
+    # >= 4 px own motion (summary.json quality; jdof-pipe results). mode contact gives 0.59 / 0.75
+    # (and 1 instead of 12 static regions on KITTI 0013's left side), but the trained depth on moving
+    # objects was worse on each of three seeds (docs/EXPERIMENTS.md)
     params: {mode: paper, min_area: 3000}
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
   flow-pretrain:
