@@ -19,8 +19,10 @@ Outputs:   ``labels/<part>.npz``    one (H, W) uint8 label map per sample key: 0
                                     area, bbox, mean flow, fraction, flow entry key, params hash)
            ``quality/<part>.json``  mask-quality pixel counts against the synthetic world's GT
                                     (:mod:`jdof_pipe.segmentation.quality`), or why there are none
-           ``summary.json``         counts of regions, and ``quality``: recall / precision (null,
-                                    with ``quality_reason``, on data without GT)
+           ``summary.json``         counts of regions, and ``quality``: recall / precision, also
+                                    ``capped`` to each sample's k largest regions (what a training
+                                    with ``max_regions: k`` uses); null, with ``quality_reason``, on
+                                    data without GT
 Resources: 1 cpu per part.
 """
 

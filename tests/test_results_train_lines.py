@@ -81,3 +81,16 @@ def test_mask_lines_show_recall_and_precision_on_the_synthetic_world(tmp_path: P
                      "masks, epoch 1: segment kitti (5 dynamic regions in 4 samples)",
                      "masks, epoch 2: segment still (5 dynamic regions in 4 samples; recall - precision 0.71 "
                      "(>= 4 px))"]
+
+
+def test_mask_lines_show_the_quality_of_the_regions_a_capped_training_uses(tmp_path: Path) -> None:
+    quality = {"visible_motion_px": 4.0, "recall": 0.72, "precision": 0.57,
+               "capped": {"1": {"recall": 0.2, "precision": 0.44}, "3": {"recall": 0.445, "precision": 0.533}}}
+    (tmp_path / "segment" / "s").mkdir(parents=True)
+    (tmp_path / "segment" / "s" / "summary.json").write_text(json.dumps(
+        {"samples": 4, "regions": 9, "mode": "paper", "quality": quality}))
+    line = "masks, epoch 0: segment s (5 dynamic regions in 4 samples; recall 0.72 precision 0.57 (>= 4 px)"
+    assert mask_lines(tmp_path, {"0": "s"}, 3) == [line + "; as trained, the 3 largest per sample: recall 0.45 "
+                                                   "precision 0.53)"]
+    assert mask_lines(tmp_path, {"0": "s"}) == [line + ")"]          # no cap: every region is used
+    assert mask_lines(tmp_path, {"0": "s"}, 2) == [line + ")"]       # an older summary without that cap

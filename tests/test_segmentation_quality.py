@@ -18,7 +18,7 @@ from jdof_pipe.registry import Registry
 from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
 from jdof_pipe.segmentation.gt_motion import independent_motion
-from jdof_pipe.segmentation.quality import add_counts, bucket_of, frame_counts, quality_summary
+from jdof_pipe.segmentation.quality import RANKS, add_counts, bucket_of, frame_counts, quality_summary
 from jdof_pipe.segmentation.synth_frames import synth_frames
 from stages.flow import STAGE as FLOW
 from stages.segment import STAGE as SEGMENT
@@ -55,6 +55,27 @@ def test_recall_and_precision_by_hand() -> None:
     assert (b["2-4 px"]["recall"], b["2-4 px"]["precision_share"]) == (approx(2 / 4), approx(2 / 14))
     assert b["<2 px"] == {"objects": 0, "pixels": 0, "in_dynamic": 0, "recall": None, "precision_share": 0.0}
     assert [b[k]["objects"] for k in (">=10 px", "4-10 px", "2-4 px")] == [1, 1, 1]
+
+
+def test_capped_quality_counts_only_each_samples_largest_regions() -> None:
+    # by rank: region 1 holds 6 px of object 1 and 2 parked px, region 2 1 px of object 2, region 3
+    # 2 px of object 3 (3 px: not visibly moving), region 4 3 static px; 12 visibly moving px
+    counts = frame_counts(*hand_scene())
+    assert counts["ranks"]["dynamic_px"][:5] == [8, 1, 2, 3, 0]
+    assert counts["ranks"]["visible_in_dynamic"][:5] == [6, 1, 0, 0, 0]
+    capped = quality_summary(add_counts(counts, counts))["capped"]   # two frames: same ratios
+    assert capped["1"] == {"recall": approx(6 / 12), "precision": approx(6 / 8)}
+    assert capped["2"] == {"recall": approx(7 / 12), "precision": approx(7 / 9)}
+    assert capped["3"] == {"recall": approx(7 / 12), "precision": approx(7 / 11)}
+    assert capped["4"] == {"recall": approx(7 / 12), "precision": approx(7 / 14)}  # all regions: the headline
+
+
+def test_regions_beyond_the_last_rank_pool_into_it() -> None:
+    labels = np.arange(1, 13, dtype=np.uint8).reshape(1, 12)      # 12 one-pixel regions
+    obj = np.ones((1, 12), np.uint16)
+    counts = frame_counts(labels, obj, {1: 6.0})
+    assert counts["ranks"]["dynamic_px"] == [1] * (RANKS - 1) + [12 - RANKS + 1]
+    assert quality_summary(counts)["capped"][str(RANKS - 1)]["recall"] == approx((RANKS - 1) / 12)
 
 
 def test_counts_add_over_frames_and_absent_objects_are_skipped() -> None:

@@ -68,24 +68,31 @@ def train_lines(summary: dict[str, Any]) -> list[str]:
     return lines
 
 
-def quality_text(seg: dict[str, Any]) -> str:
+def quality_text(seg: dict[str, Any], max_regions: int | None = None) -> str:
     """``"; recall 0.62 precision 0.71 (>= 4 px)"`` from a segment summary's ``quality`` block
-    (the synthetic world's GT; ``-`` for a ratio over no pixels), ``""`` where it has none."""
+    (the synthetic world's GT; ``-`` for a ratio over no pixels), ``""`` where it has none. With the
+    training's ``max_regions`` also the pair for the regions it uses (the summary's ``capped``)."""
     q = seg.get("quality")
     if not isinstance(q, dict):
         return ""
 
     def ratio(v: Any) -> str:
         return f"{v:.2f}" if isinstance(v, (int, float)) else "-"
-    return (f"; recall {ratio(q.get('recall'))} precision {ratio(q.get('precision'))} "
+    text = (f"; recall {ratio(q.get('recall'))} precision {ratio(q.get('precision'))} "
             f"(>= {q.get('visible_motion_px', 4.0):g} px)")
+    capped = (q.get("capped") or {}).get(str(max_regions)) if max_regions is not None else None
+    if isinstance(capped, dict):
+        text += (f"; as trained, the {max_regions} largest per sample: recall {ratio(capped.get('recall'))} "
+                 f"precision {ratio(capped.get('precision'))}")
+    return text
 
 
-def mask_lines(cache_root: Path, mask_entries: dict[str, str]) -> list[str]:
+def mask_lines(cache_root: Path, mask_entries: dict[str, str], max_regions: int | None = None) -> list[str]:
     """One line per run of epochs that trained on the same mask entry (``summary.json``
     ``mask_entries``: ``{epoch: segment key}``): its dynamic regions and samples, from the segment
     entry's own ``summary.json`` (every sample has one primary region, so dynamic = regions -
-    samples), and on the synthetic world the masks' recall and precision (:func:`quality_text`). A
+    samples), and on the synthetic world the masks' recall and precision (:func:`quality_text`; with
+    the training's ``max_regions`` also those of the regions it uses). A
     refresh whose masks hold no dynamic region shows as 0: the method then trains every sample as
     one static region."""
     runs: list[tuple[int, int, str]] = []
@@ -102,7 +109,7 @@ def mask_lines(cache_root: Path, mask_entries: dict[str, str]) -> list[str]:
             fetch(seg_entry, "summary.json")  # a remote cache: from the store
             seg = json.loads(seg_entry.file("summary.json").read_text())
             counts = f"{seg['regions'] - seg['samples']} dynamic regions in {seg['samples']} samples"
-            counts += quality_text(seg)
+            counts += quality_text(seg, max_regions)
         except (OSError, ValueError, KeyError, TypeError):
             counts = "its summary.json is not in the cache"
         lines.append(f"masks, {epochs}: segment {key} ({counts})")
@@ -133,7 +140,8 @@ def results(manifest_path: Path, cache_root: str | None) -> None:
     summary = read_train_summary(train.entry) if train is not None and train.entry.is_complete() else None
     if summary is not None:
         click.echo(f"\nTraining losses (train {train.entry.key}, {summary.get('steps', '?')} steps):")
-        for line in train_lines(summary) + mask_lines(manifest.cache_root, summary.get("mask_entries") or {}):
+        masks = mask_lines(manifest.cache_root, summary.get("mask_entries") or {}, train.params.get("max_regions"))
+        for line in train_lines(summary) + masks:
             click.echo("  " + line)
         shown = True
     for stage, title, fn in (("evaluate-depth", "Depth", depth_lines), ("evaluate-flow", "Optical flow", flow_lines)):

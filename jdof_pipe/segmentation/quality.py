@@ -13,6 +13,11 @@ The headline pair counts the *visibly moving* objects (own motion >= :data:`VISI
 share of all dynamic pixels that lie on objects of that bucket (summed over the buckets, the
 ``_all`` precision). Counts are plain integers so that parts add up (:func:`add_counts`) and the
 finalize step derives the ratios once (:func:`quality_summary`); a ratio over no pixels is None.
+
+A training with ``max_regions: k`` uses only each sample's ``k`` largest dynamic regions (labels
+1..k). So the counts also keep, per region rank (1..:data:`RANKS`, larger ranks pooled in the last),
+the dynamic pixels and the visibly moving pixels in them, and the summary's ``capped`` gives the
+headline pair for the masks such a training uses (:func:`capped_quality`).
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from typing import Any, Mapping
 import numpy as np
 
 VISIBLE_PX = 4.0
+RANKS = 8
 BUCKETS: tuple[tuple[str, float, float], ...] = (
     ("<2 px", 0.0, 2.0), ("2-4 px", 2.0, 4.0), ("4-10 px", 4.0, 10.0), (">=10 px", 10.0, math.inf))
 Counts = dict[str, Any]
@@ -31,7 +37,8 @@ Counts = dict[str, Any]
 def empty_counts() -> Counts:
     """Counts of no frame: ``frames``, ``dynamic_px`` and per bucket ``objects``, ``pixels``, ``in_dynamic``."""
     return {"frames": 0, "dynamic_px": 0,
-            "buckets": {name: {"objects": 0, "pixels": 0, "in_dynamic": 0} for name, _, _ in BUCKETS}}
+            "buckets": {name: {"objects": 0, "pixels": 0, "in_dynamic": 0} for name, _, _ in BUCKETS},
+            "ranks": {"dynamic_px": [0] * RANKS, "visible_in_dynamic": [0] * RANKS}}
 
 
 def bucket_of(motion: float) -> str:
@@ -52,6 +59,11 @@ def frame_counts(labels: np.ndarray, obj: np.ndarray, motion: Mapping[int, float
     inside = np.bincount(ids[dynamic], minlength=n)
     out = empty_counts()
     out["frames"], out["dynamic_px"] = 1, int(dynamic.sum())
+    rank = np.minimum(labels.ravel()[dynamic].astype(np.int64), RANKS) - 1
+    visible = np.zeros(n, bool)
+    visible[[o for o, m in motion.items() if 0 < o < n and m >= VISIBLE_PX]] = True
+    out["ranks"] = {"dynamic_px": np.bincount(rank, minlength=RANKS).tolist(),
+                    "visible_in_dynamic": np.bincount(rank[visible[ids[dynamic]]], minlength=RANKS).tolist()}
     for oid, m in motion.items():
         if 0 < oid < n and pixels[oid]:
             b = out["buckets"][bucket_of(float(m))]
@@ -69,6 +81,8 @@ def add_counts(a: Counts, b: Counts) -> Counts:
     for name, _, _ in BUCKETS:
         for k in ("objects", "pixels", "in_dynamic"):
             out["buckets"][name][k] = a["buckets"][name][k] + b["buckets"][name][k]
+    for k in ("dynamic_px", "visible_in_dynamic"):
+        out["ranks"][k] = [x + y for x, y in zip(a["ranks"][k], b["ranks"][k])]
     return out
 
 
@@ -106,4 +120,13 @@ def quality_summary(counts: Counts) -> dict[str, Any]:
                    "moving_all_in_dynamic": hit_all, "dynamic": dyn},
         "buckets": {name: {**b, "recall": _ratio(b["in_dynamic"], b["pixels"]),
                            "precision_share": _ratio(b["in_dynamic"], dyn)} for name, b in buckets.items()},
+        "ranks": counts["ranks"],
+        "capped": {str(k): capped_quality(counts, k, moving) for k in range(1, RANKS)},
     }
+
+
+def capped_quality(counts: Counts, k: int, moving: int) -> dict[str, float | None]:
+    """Recall and precision of the visibly moving objects (``moving`` of their pixels in all) when
+    only each sample's ``k`` largest dynamic regions count (``k < RANKS``)."""
+    hit = sum(counts["ranks"]["visible_in_dynamic"][:k])
+    return {"recall": _ratio(hit, moving), "precision": _ratio(hit, sum(counts["ranks"]["dynamic_px"][:k]))}
