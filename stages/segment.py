@@ -34,13 +34,14 @@ from typing import Any, Mapping
 
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.segmentation.rigid import PX, RATIO
+from jdof_pipe.segmentation.segment import MODES
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
 
 RIGID_PARAMS = ("rigid_px", "rigid_ratio")
 PARAMS = {
     "mode": Param("paper", str, "segmentation mode (hybrid: paper regions plus residual-motion regions; contact: "
                   "paper regions where the flow puts a point off the ground; rigid: flow vs the flow entry's "
-                  "rigid flow of depth + pose)", choices=("paper", "residual", "hybrid", "rigid", "contact")),
+                  "rigid flow of depth + pose)", choices=MODES),
     "min_area": Param(3000, int, "minimum region area in px at 352x1216 (scaled with the image area)", minimum=0),
     "threshold": Param(0.5, float, "flow-gradient threshold in px/px (3x3 Sobel / 8)", minimum=0),
     # keyed through _key_extra in rigid mode only: the other modes' entries keep their keys

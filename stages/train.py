@@ -26,6 +26,7 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 from jdof_pipe.errors import UserError
+from jdof_pipe.segmentation.segment import MODES
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
 from jdof_pipe.train.init_weights import FLOWNET_INITS
@@ -93,7 +94,7 @@ PARAMS = {
     "refresh_mode": Param(None, (str, type(None)), "segment mode of the mask refresh (null: the manifest's segment "
                           "params; rigid: the FlowNet's flow against the rigid flow of the current DepthNet + "
                           "PoseNet, which needs depth and pose that have learned)",
-                          choices=(None, "paper", "residual", "hybrid", "rigid", "contact")),
+                          choices=(None, *MODES)),
     "refresh_every": Param(10, int, "refresh the masks from the current FlowNet every N epochs (0 = never)",
                            minimum=0),
     "checkpoint_every": Param(200, int, "work checkpoint every N steps (0 = only at epoch ends)", minimum=0,

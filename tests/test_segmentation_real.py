@@ -7,12 +7,19 @@ the right streams to the right, so both modes must give it a dynamic region of i
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+import yaml
 
+from jdof_pipe.manifest import load_manifest
+from jdof_pipe.npzio import load_npz
+from jdof_pipe.registry import Registry
+from jdof_pipe.resolve import resolve
+from jdof_pipe.runner import run
 from jdof_pipe.segmentation import region_stats, segment_motion
 from tests.scenes import assert_valid_labels
 
@@ -58,16 +65,6 @@ def test_contact_mode_on_drive_0013_keeps_the_car_and_drops_the_left_near_field(
         real_data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     # issue 18's KITTI check through the real stages: manifests/kitti-sample.yaml (frames 1-3 at
     # 1216x352, DIS medium, K from the shard) with the segment stage in contact mode
-    import json
-
-    import yaml
-
-    from jdof_pipe.manifest import load_manifest
-    from jdof_pipe.npzio import load_npz
-    from jdof_pipe.registry import Registry
-    from jdof_pipe.resolve import resolve
-    from jdof_pipe.runner import run
-
     root = Path(__file__).resolve().parents[1] / "manifests"
     body = yaml.safe_load((root / "kitti-sample.yaml").read_text())
     body["splits"] = {k: str(root / v) for k, v in body["splits"].items()}

@@ -44,7 +44,8 @@ import cv2
 import numpy as np
 
 from jdof_pipe.segmentation.egomotion import EgoMotion
-from jdof_pipe.segmentation.regions import sort_by_area
+from jdof_pipe.segmentation.regions import areas, sort_by_area
+from jdof_pipe.segmentation.residual import RATIO, THRESHOLD, static_positions
 
 LOW, HIGH, BELOW = 0.3, 1.0, -3.0   # apparent heights in camera heights (module docstring)
 GROUND_Q = 0.05                    # a region's "low" pixels: GROUND_Q <= q < LOW (above the road's noise)
@@ -59,16 +60,15 @@ _SAMPLE = 6000                     # pixels scored per RANSAC plane (all of them
 
 def inverse_depth(flow: np.ndarray, ego: EgoMotion) -> tuple[np.ndarray, np.ndarray]:
     """Per pixel, the inverse depth in frame t (1 / units of ``|t|``) of a static point with this flow,
-    and whether the flow is one a static point can make (residual within 1 px or 0.4 of the parallax).
+    and whether the flow is one a static point can make (residual mode would not call it moving:
+    residual within :data:`.residual.THRESHOLD` px or :data:`.residual.RATIO` of the parallax).
 
     flow: ``(H, W, 2)`` float32 px. Returns ``(inv_z, static)``: ``(H, W)`` float32 (0 where the
     flow points at or beyond the focus of expansion) and ``(H, W)`` bool.
     """
-    from jdof_pipe.segmentation.residual import static_positions
-
     ax, ay, gx, gy, beta, den = static_positions(flow, ego)
     rx, ry = ax - beta * gx, ay - beta * gy
-    static = rx * rx + ry * ry <= np.maximum(np.float32(1.0), np.float32(0.16) * (ax * ax + ay * ay))
+    static = rx * rx + ry * ry <= np.maximum(np.float32(THRESHOLD ** 2), np.float32(RATIO ** 2) * (ax * ax + ay * ay))
     near = 1.0 - np.float32(ego.t[2]) * beta
     inv_z = np.where(near > 1e-6, den * beta / np.maximum(near, np.float32(1e-6)), np.float32(np.inf))
     return inv_z.astype(np.float32), static
@@ -163,10 +163,10 @@ def contact_filter(paper: np.ndarray, flow: np.ndarray, ego: EgoMotion, min_area
         moving = (floats & ~standing_regions(paper, floats, ground, stand)[paper]) | (q < below)
     moving = cv2.medianBlur(moving.astype(np.uint8) * np.uint8(255), VOTE) > 0
     kept = np.where(moving, paper, np.uint8(0)).astype(np.uint8)
-    area = np.bincount(kept.ravel(), minlength=256)
+    area = areas(kept)
     lut = np.where(area >= max(min_area, 1), np.arange(256), 0).astype(np.uint8)
     lut[0] = 0
     out = cv2.LUT(kept, lut)
     primary = np.zeros(256, bool)
     primary[0] = True
-    return sort_by_area(out, np.bincount(out.ravel(), minlength=256), primary=primary)
+    return sort_by_area(out, areas(out), primary=primary)

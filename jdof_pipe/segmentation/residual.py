@@ -34,6 +34,8 @@ from jdof_pipe.segmentation.egomotion import EgoMotion, fit_egomotion, guess_int
 from jdof_pipe.segmentation.moving import grid_mean, moving_labels
 from jdof_pipe.segmentation.smooth import smooth_flow
 
+THRESHOLD, RATIO = 1.0, 0.4   # a pixel moves when its residual exceeds both (px; x its parallax)
+
 
 def static_positions(flow: np.ndarray, ego: EgoMotion, offset: float = 0.0,
                      scale: float = 1.0) -> tuple[np.ndarray, ...]:
@@ -80,7 +82,7 @@ def residual_field(flow: np.ndarray, ego: EgoMotion, offset: float = 0.0,
 
 
 def segment_residual(flow: np.ndarray, min_area: float, K: np.ndarray | None = None,
-                     kernels: tuple[int, ...] = (3, 5, 9), threshold: float = 1.0, ratio: float = 0.4,
+                     kernels: tuple[int, ...] = (3, 5, 9), threshold: float = THRESHOLD, ratio: float = RATIO,
                      bridge: float = 8.0, block: int = 2) -> np.ndarray:
     """Residual-mode labels for ``flow`` ``(H, W, 2)`` float32 -> ``(H, W)`` uint8 (module docstring).
 

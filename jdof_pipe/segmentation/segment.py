@@ -37,6 +37,9 @@ import numpy as np
 from jdof_pipe.errors import UserError
 from jdof_pipe.segmentation.edges import core_mask
 from jdof_pipe.segmentation.regions import label_regions
+from jdof_pipe.segmentation.residual import RATIO as RESIDUAL_RATIO
+from jdof_pipe.segmentation.residual import THRESHOLD as RESIDUAL_THRESHOLD
+from jdof_pipe.segmentation.residual import segment_residual
 from jdof_pipe.segmentation.rigid import PX as RIGID_PX
 from jdof_pipe.segmentation.rigid import RATIO as RIGID_RATIO
 from jdof_pipe.segmentation.rigid import segment_rigid
@@ -90,7 +93,7 @@ def _check_rigid(rigid: np.ndarray | None, shape: tuple[int, ...], px: float, ra
 def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None = None,
                    threshold: float = 0.5, *, kernels: tuple[int, ...] = PAPER_KERNELS,
                    bridge: float = 8.0, block: int = 2, K: np.ndarray | None = None,
-                   residual_threshold: float = 1.0, residual_ratio: float = 0.4,
+                   residual_threshold: float = RESIDUAL_THRESHOLD, residual_ratio: float = RESIDUAL_RATIO,
                    rigid: np.ndarray | None = None, rigid_px: float = RIGID_PX, rigid_ratio: float = RIGID_RATIO,
                    scale: float | None = None) -> np.ndarray:
     """Segment a flow field into motion regions.
@@ -124,8 +127,6 @@ def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None
         rigid = _check_rigid(rigid, flow.shape, rigid_px, rigid_ratio)
         return segment_rigid(flow, rigid, area, px=rigid_px * s, ratio=rigid_ratio, bridge=bridge, block=block)
     if mode in ("residual", "hybrid"):
-        from jdof_pipe.segmentation.residual import segment_residual
-
         moving = segment_residual(flow, area, K=K, kernels=kernels, threshold=residual_threshold,
                                   ratio=residual_ratio, bridge=bridge, block=block)
         if mode == "residual":
