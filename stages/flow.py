@@ -6,7 +6,8 @@ Params:    ``source`` (``dis`` needs no training; ``checkpoint`` uses a FlowNet 
            sha256 enters the cache key; ``pretrain`` the ``flow-pretrain`` stage's FlowNet),
            ``dis_preset`` and the ``dis_<option>`` overrides of single DIS settings
            (:mod:`jdof_pipe.flow.dis`; null = the preset's), ``checkpoint``, ``rigid`` (with a
-           ``kind: train`` checkpoint: also its DepthNet + PoseNet's rigid flow), ``batch_size``, ``device``.
+           ``kind: train`` checkpoint: also its DepthNet + PoseNet's rigid flow; with ``source: dis``
+           the flow is DIS's and the checkpoint gives only the rigid flow), ``batch_size``, ``device``.
 Outputs:   ``flow/<part>.npz``  one array per sample key, (H, W, 2) float16 pixels at the working size
            ``rigid/<part>.npz`` with ``rigid: true``: the same keys, the rigid flow t -> t+1 of the
                                 checkpoint's depth (frame t) and pose (pair t, t+1) with the sample's K
@@ -48,11 +49,12 @@ PARAMS = {
                               minimum=0, keyed=False),
     "dis_mean_normalization": Param(None, (bool, type(None)), "DIS patch mean normalisation (medium: true; "
                                     "robust to lighting changes)", keyed=False),
-    "checkpoint": Param(None, (str, type(None)), "FlowNet checkpoint (.pt) for source: checkpoint "
-                        "(its sha256 is keyed, not its path)", keyed=False),
+    "checkpoint": Param(None, (str, type(None)), "FlowNet checkpoint (.pt) for source: checkpoint, or the "
+                        "kind: train checkpoint of rigid: true (its sha256 is keyed, not its path)", keyed=False),
     # keyed through _key_extra, and only when set: flow entries without rigid flows keep their keys
     "rigid": Param(False, bool, "also write rigid/<part>.npz: the rigid flow of the checkpoint's DepthNet and "
-                   "PoseNet (source: checkpoint with a kind: train checkpoint; for segment mode rigid)", keyed=False),
+                   "PoseNet (a kind: train checkpoint; for segment mode rigid). With source: dis the flow "
+                   "stays DIS's and the checkpoint gives only the rigid flow", keyed=False),
     "batch_size": Param(8, int, "FlowNet batch size", minimum=1, keyed=False),
     "device": Param("auto", str, "cpu, cuda or auto (cuda when available)", keyed=False),
 }
@@ -69,9 +71,18 @@ def _checkpoint_path(params: Mapping[str, Any], manifest: Manifest) -> Path:
 
 
 def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
-    if params["rigid"] and params["source"] != "checkpoint":
+    if params["rigid"] and params["source"] == "pretrain":
         raise UserError(f"{manifest.where('stages', 'flow', 'params', 'rigid')}: rigid: true needs source: "
-                        f"checkpoint with a kind: train checkpoint (DepthNet + PoseNet), not source: {params['source']}")
+                        "checkpoint or dis with a kind: train checkpoint (DepthNet + PoseNet), not source: pretrain")
+    if params["rigid"] and not params["checkpoint"]:
+        raise UserError(f"{manifest.where('stages', 'flow', 'params', 'rigid')}: rigid: true needs a kind: train "
+                        "checkpoint (params checkpoint: its DepthNet + PoseNet give the rigid flow)")
+
+
+def _rigid_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
+    path = _checkpoint_path(params, manifest)
+    rigid = {"rigid": True} if params["rigid"] else {}
+    return {"checkpoint_sha256": hashlib.sha256(path.read_bytes()).hexdigest(), **rigid}
 
 
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
@@ -84,12 +95,9 @@ def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
         except UserError as exc:
             raise UserError(f"{manifest.where('stages', 'flow', 'params')}: {exc}") from None
         options = stage_options(params)
-        return {"dis_options": options} if options else {}
-    if params["source"] != "checkpoint":
-        return {}
-    path = _checkpoint_path(params, manifest)
-    rigid = {"rigid": True} if params["rigid"] else {}
-    return {"checkpoint_sha256": hashlib.sha256(path.read_bytes()).hexdigest(), **rigid}
+        return {**({"dis_options": options} if options else {}),
+                **(_rigid_extra(params, manifest) if params["rigid"] else {})}
+    return _rigid_extra(params, manifest) if params["source"] == "checkpoint" else {}
 
 
 def p_is_net(params: Mapping[str, Any]) -> bool:
@@ -127,6 +135,15 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
         from jdof_pipe.flow.dis import DisFlow
 
         dis = DisFlow.from_params(p)
+        if p["rigid"]:  # one decode of the part's samples for both flows
+            import torch
+
+            from jdof_pipe.flow.rigid import RigidFlow
+
+            torch.set_num_threads(1)
+            samples = list(samples)
+            rigids = RigidFlow(_checkpoint_path(p, ctx.manifest), p["device"]).flow_many(samples, p["batch_size"])
+            save_npz(w.path(flow_file(part, rigid=True)), {k: v.astype(np.float16) for k, v in rigids.items()})
         flows = {s["key"]: dis(s["cur"], s["next"]) for s in samples}
     else:
         from jdof_pipe.flow.checkpoint import CheckpointFlow

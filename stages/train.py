@@ -26,6 +26,7 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 from jdof_pipe.errors import UserError
+from jdof_pipe.flow import REFRESH_FLOWS
 from jdof_pipe.segmentation.segment import MODES
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
@@ -95,6 +96,11 @@ PARAMS = {
                           "params; rigid: the FlowNet's flow against the rigid flow of the current DepthNet + "
                           "PoseNet, which needs depth and pose that have learned)",
                           choices=(None, *MODES)),
+    # keyed through _key_extra, and only when not flownet: earlier entries keep their keys
+    "refresh_flow": Param("flownet", str, "the flow a refresh segments: flownet (the current FlowNet's, the "
+                          "paper) or dis (DIS with the flow stage's settings; refresh_mode rigid only: DIS's "
+                          "flow against the rigid flow of the current DepthNet + PoseNet)",
+                          choices=REFRESH_FLOWS, keyed=False),
     "refresh_every": Param(10, int, "refresh the masks from the current FlowNet every N epochs (0 = never)",
                            minimum=0),
     "checkpoint_every": Param(200, int, "work checkpoint every N steps (0 = only at epoch ends)", minimum=0,
@@ -137,11 +143,17 @@ def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
     if params["flownet_init"] == "pretrain" and params["init_checkpoint"]:
         raise UserError(f"{manifest.where('stages', 'train', 'params')}: flownet_init: pretrain and "
                         "init_checkpoint both set the FlowNet's weights; keep one")
+    if params["refresh_flow"] == "dis" and (params["refresh_mode"] or
+                                            (manifest.stage_params.get("segment") or {}).get("mode")) != "rigid":
+        raise UserError(f"{manifest.where('stages', 'train', 'params', 'refresh_flow')}: refresh_flow: dis needs "
+                        "refresh_mode: rigid (DIS alone would remake the initial masks)")
 
 
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
     margin = params.get("flow_automask")
     extra: dict[str, Any] = {} if margin is None else {"flow_automask": float(margin)}
+    if params.get("refresh_flow", "flownet") != "flownet":
+        extra["refresh_flow"] = params["refresh_flow"]
     if not params.get("init_checkpoint"):
         return extra
     from jdof_pipe.cache.keys import sha256_file

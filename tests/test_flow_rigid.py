@@ -106,5 +106,25 @@ def test_rigid_needs_a_train_checkpoint(site) -> None:
     save_flownet(folder / "flownet.pt", constant_nets().flow, CONFIG)
     with pytest.raises(UserError, match="a 'flownet' checkpoint holds no DepthNet and PoseNet"):
         build_entry(manifest, "flow", params(folder / "flownet.pt", rigid=True), {"shards": shards}, registry=REG)
-    with pytest.raises(UserError, match="rigid: true needs source: checkpoint"):
+    with pytest.raises(UserError, match="rigid: true needs a kind: train checkpoint"):
         derived_node(manifest, REG, "flow", {"source": "dis", "rigid": True}, {"shards": shards})
+    with pytest.raises(UserError, match="not source: pretrain"):
+        derived_node(manifest, REG, "flow", {"source": "pretrain", "rigid": True, "checkpoint": str(folder / "train.pt")},
+                     {"shards": shards})
+
+
+def test_dis_with_rigid_keeps_the_dis_flow_and_adds_the_checkpoints_rigid_flow(site) -> None:
+    folder, manifest, shards = site
+    both = {"source": "dis", "rigid": True, "checkpoint": str(folder / "train.pt"), "device": "cpu"}
+    entry = build_entry(manifest, "flow", both, {"shards": shards}, registry=REG)
+    plain = build_entry(manifest, "flow", {"source": "dis"}, {"shards": shards}, registry=REG)
+    assert entry.key != plain.key and "checkpoint_sha256" in entry.meta()["extra"]
+    dis, flow, rigid = load_npz(plain.file(f"flow/{PART}.npz")), *(load_npz(entry.file(f"{n}/{PART}.npz"))
+                                                                    for n in ("flow", "rigid"))
+    assert sorted(dis) == sorted(flow) == sorted(rigid) == ["a", "b"]
+    for key, K in KS.items():
+        np.testing.assert_array_equal(flow[key], dis[key])  # DIS's flow, not the checkpoint's FlowNet
+        assert np.abs(flow[key].astype(np.float32) - FLOWNET_OUT).max() > 0.1
+        np.testing.assert_allclose(rigid[key].astype(np.float64), expected_rigid(K), rtol=2e-3, atol=2e-3)
+    summary = json.loads(entry.file("summary.json").read_text())
+    assert summary["rigid"] is True and summary["source"].startswith("dis")

@@ -83,6 +83,26 @@ def test_default_refresh_still_exports_the_flownet_only(world) -> None:
     assert not any(flow.path.glob("rigid/*.npz")) and segment.meta()["params"]["mode"] == "paper"
 
 
+def test_rigid_refresh_on_dis_segments_dis_flow_against_the_nets_rigid_flow(world) -> None:
+    folder, m, shards = world
+    config = ModelConfig.from_dict(TINY)
+    torch.manual_seed(1)
+    nets = JointNets(config)
+    flow, segment = refresh_masks(m, shards, nets.flow, config, 3, folder / "work", ENV, REG, mode="rigid", nets=nets,
+                                  flow="dis")
+    dis = resolve(m, REG, ["flow"])["flow"].entry
+    run(m, REG, ["flow"], workers=1, echo=quiet)  # the manifest's own DIS flow entry, built independently
+    assert flow.meta()["params"]["source"] == "dis" and flow.key != dis.key
+    for part in flow.parts():
+        stored, initial = load_npz(flow.file(f"flow/{part}.npz")), load_npz(dis.file(f"flow/{part}.npz"))
+        assert sorted(stored) == sorted(initial)
+        assert all(np.array_equal(stored[k], initial[k]) for k in stored)
+        by_hand = RigidFlow(export_path(folder / "work", 3, "train"), "cpu").flow_many(iter_part_frames(shards, part))
+        rigid = load_npz(flow.file(f"rigid/{part}.npz"))
+        assert all(np.array_equal(rigid[k], r.astype(np.float16)) for k, r in by_hand.items())
+    assert segment.meta()["params"]["mode"] == "rigid" and segment.meta()["inputs"]["flow"]["key"] == flow.key
+
+
 def test_a_bad_mode_is_a_user_error(world) -> None:
     folder, m, shards = world
     config = ModelConfig.from_dict(TINY)
@@ -91,3 +111,7 @@ def test_a_bad_mode_is_a_user_error(world) -> None:
         refresh_masks(m, shards, nets.flow, config, 1, folder / "work", ENV, REG, mode="edges")
     with pytest.raises(ValueError, match="needs the nets"):
         refresh_masks(m, shards, nets.flow, config, 1, folder / "work", ENV, REG, mode="rigid")
+    with pytest.raises(UserError, match="dis needs mode rigid"):
+        refresh_masks(m, shards, nets.flow, config, 1, folder / "work", ENV, REG, flow="dis")
+    with pytest.raises(UserError, match="flow must be one of"):
+        refresh_masks(m, shards, nets.flow, config, 1, folder / "work", ENV, REG, mode="rigid", nets=nets, flow="raft")

@@ -248,3 +248,26 @@ def test_mask_dynamic_adds_the_masks_input_to_monodepth2() -> None:
     params = {k: p.default for k, p in PARAMS.items()}
     assert _inputs({**params, "method": "monodepth2"}, None) == {"shards": "shard"}  # type: ignore[arg-type]
     assert _inputs({**params, "method": "monodepth2", "mask_dynamic": True}, None)["masks"] == "segment"  # type: ignore[arg-type]
+
+
+def test_refresh_flow_dis_is_keyed_only_when_set_and_needs_rigid_mode(tmp_path) -> None:
+    import yaml
+
+    from jdof_pipe.errors import UserError
+    from jdof_pipe.manifest import load_manifest
+    from jdof_pipe.registry import Registry
+    from jdof_pipe.resolve import resolve
+
+    def node(train: dict):
+        body = {"cache_root": "c", "datasets": {"synthetic": {"format": "synth"}},
+                "stages": {"segment": {"params": {"mode": "paper"}}, "train": {"params": train}}}
+        (tmp_path / "m.yaml").write_text(yaml.safe_dump(body))
+        reg = Registry.from_entry_points()
+        return resolve(load_manifest(tmp_path / "m.yaml", reg), reg, ["train"])["train"]
+
+    plain, same = node({}), node({"refresh_flow": "flownet"})
+    dis = node({"refresh_mode": "rigid", "refresh_flow": "dis"})
+    assert plain.key == same.key != node({"refresh_mode": "rigid"}).key != dis.key
+    assert dis.extra["refresh_flow"] == "dis" and "refresh_flow" not in plain.extra
+    with pytest.raises(UserError, match="refresh_flow: dis needs refresh_mode: rigid"):
+        node({"refresh_flow": "dis"})

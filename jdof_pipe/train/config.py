@@ -59,6 +59,7 @@ class TrainConfig:
     flow_automask: float | None
     dynamic_depth: bool
     refresh_mode: str | None
+    refresh_flow: str
     depth_input: str
     mask_dynamic: bool
 
