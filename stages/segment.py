@@ -8,7 +8,8 @@ Params:    ``mode`` (``paper``: the paper's edge-based segmentation; ``residual`
            ``contact``: the paper's regions where the flow, read as a static point under the
            fitted ego-motion, floats above the ground or sinks below it
            (:mod:`jdof_pipe.segmentation.contact`); ``rigid``: where the flow disagrees with the flow entry's ``rigid`` arrays, the rigid
-           flow of a checkpoint's depth and pose, :mod:`jdof_pipe.segmentation.rigid`),
+           flow of a checkpoint's depth and pose, :mod:`jdof_pipe.segmentation.rigid`; ``oracle``:
+           the synthetic world's exact masks, no flow read, :mod:`jdof_pipe.segmentation.oracle`),
            ``min_area`` (px at 352x1216, scaled with the image area), ``threshold``, and for
            ``rigid`` mode ``rigid_px`` and ``rigid_ratio`` (keyed only in that mode).
 Outputs:   ``labels/<part>.npz``    one (H, W) uint8 label map per sample key: 0 = primary (static)
@@ -38,10 +39,12 @@ from jdof_pipe.segmentation.segment import MODES
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
 
 RIGID_PARAMS = ("rigid_px", "rigid_ratio")
+ORACLE = "oracle"  # not a segment_motion mode: the labels come from the world's GT, not the flow
 PARAMS = {
     "mode": Param("paper", str, "segmentation mode (hybrid: paper regions plus residual-motion regions; contact: "
                   "paper regions where the flow puts a point off the ground; rigid: flow vs the flow entry's "
-                  "rigid flow of depth + pose)", choices=MODES),
+                  "rigid flow of depth + pose; oracle: the synthetic world's exact masks of what visibly moves, "
+                  "an upper bound for experiments)", choices=(*MODES, ORACLE)),
     "min_area": Param(3000, int, "minimum region area in px at 352x1216 (scaled with the image area)", minimum=0),
     "threshold": Param(0.5, float, "flow-gradient threshold in px/px (3x3 Sobel / 8)", minimum=0),
     # keyed through _key_extra in rigid mode only: the other modes' entries keep their keys
@@ -79,6 +82,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     from jdof_pipe.segmentation import region_stats, segment_motion
     from jdof_pipe.flow.layout import load_flows
     from jdof_pipe.segmentation.layout import labels_file, quality_file, regions_file
+    from jdof_pipe.segmentation.oracle import oracle_labels
     from jdof_pipe.segmentation.quality import add_counts, empty_counts, frame_counts
     from jdof_pipe.segmentation.rigid import load_rigid_flows
     from jdof_pipe.segmentation.sample_gt import world_of
@@ -99,14 +103,20 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
             raise UserError(f"{flow_entry.file(f'flow/{part}.npz')}: sample {key!r} is not in shard part {part} "
                             f"of {shards.path}")
         K, meta = samples[key]
-        rigid = rigids[key].astype(np.float32) if key in rigids else None
-        lab = segment_motion(flow, mode=p["mode"], min_area=p["min_area"], threshold=p["threshold"],
-                             K=intrinsics_at(K, size, flow.shape), rigid=rigid, rigid_px=p["rigid_px"],
-                             rigid_ratio=p["rigid_ratio"]).astype(np.uint8)
+        gt = world.sample(meta, flow.shape[:2]) if world is not None else None
+        if p["mode"] == ORACLE:
+            if gt is None:
+                raise UserError(f"segment mode oracle needs the synthetic world's ground truth, and sample {key!r} "
+                                f"has none ({no_gt or 'not a frame of the world'})")
+            lab = oracle_labels(gt.obj, gt.motion)
+        else:
+            rigid = rigids[key].astype(np.float32) if key in rigids else None
+            lab = segment_motion(flow, mode=p["mode"], min_area=p["min_area"], threshold=p["threshold"],
+                                 K=intrinsics_at(K, size, flow.shape), rigid=rigid, rigid_px=p["rigid_px"],
+                                 rigid_ratio=p["rigid_ratio"]).astype(np.uint8)
         labels[key], labels_t1[key] = lab, warp_labels(lab, flow)
         for r in region_stats(lab, flow):
             rows.append({"key": key, "shard": part, **r, "flow_entry": flow_entry.key, "params_hash": _params_hash(p)})
-        gt = world.sample(meta, flow.shape[:2]) if world is not None else None
         if gt is not None:
             counts = add_counts(counts, frame_counts(lab, gt.obj, gt.motion))
         without_gt += world is not None and gt is None
