@@ -116,15 +116,25 @@ def _parts(ctx: Context) -> list[str]:
     return [r["part"] for r in shard_list(ctx.inputs["shards"])]
 
 
+def _one_thread_in_a_pool_worker() -> None:
+    """A pool worker's nets run on one thread (the parts run in parallel processes). A part built in
+    the calling process (``--workers 1``, a trainer's mask refresh) keeps that process's threads: set
+    there, one thread would outlive the part and slow the rest of the training (and change its numerics)."""
+    import multiprocessing
+
+    if multiprocessing.parent_process() is not None:
+        import torch
+
+        torch.set_num_threads(1)
+
+
 def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     import numpy as np
 
     from jdof_pipe.flow.layout import flow_file, stats_file
 
-    if p_is_net(ctx.params):
-        import torch
-
-        torch.set_num_threads(1)  # parts run in parallel processes: one thread each
+    if p_is_net(ctx.params) or ctx.params["rigid"]:
+        _one_thread_in_a_pool_worker()
 
     from jdof_pipe.data.shard_entry import iter_part_frames
     from jdof_pipe.npzio import save_npz
@@ -136,11 +146,8 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
 
         dis = DisFlow.from_params(p)
         if p["rigid"]:  # one decode of the part's samples for both flows
-            import torch
-
             from jdof_pipe.flow.rigid import RigidFlow
 
-            torch.set_num_threads(1)
             samples = list(samples)
             rigids = RigidFlow(_checkpoint_path(p, ctx.manifest), p["device"]).flow_many(samples, p["batch_size"])
             save_npz(w.path(flow_file(part, rigid=True)), {k: v.astype(np.float16) for k, v in rigids.items()})

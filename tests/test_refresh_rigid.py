@@ -47,8 +47,14 @@ def test_rigid_refresh_builds_the_rigid_flow_and_rigid_masks(world) -> None:
     nets = JointNets(config)
     nets.train()
     nets.pose.eval()
-    rng = torch.get_rng_state()
-    flow, segment = refresh_masks(m, shards, nets.flow, config, 1, folder / "work", ENV, REG, mode="rigid", nets=nets)
+    rng, threads = torch.get_rng_state(), torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        flow, segment = refresh_masks(m, shards, nets.flow, config, 1, folder / "work", ENV, REG, mode="rigid",
+                                      nets=nets)
+        assert torch.get_num_threads() == 2  # the flow stage's nets ran here, and left the trainer's threads
+    finally:
+        torch.set_num_threads(threads)
     assert torch.equal(torch.get_rng_state(), rng)
     assert nets.depth.training and nets.flow.training and not nets.pose.training
     export = export_path(folder / "work", 1, "train")
@@ -65,7 +71,8 @@ def test_rigid_refresh_builds_the_rigid_flow_and_rigid_masks(world) -> None:
     stored = load_npz(flow.file(f"rigid/{parts[0]}.npz"))
     assert sorted(stored) == sorted(by_hand)
     for key, r in by_hand.items():
-        np.testing.assert_array_equal(stored[key], r.astype(np.float16))
+        # float16 storage; the stage ran on the trainer's threads, the hand computation may not: 1 ulp
+        np.testing.assert_allclose(stored[key].astype(np.float32), r, rtol=1e-3, atol=1e-3)
     assert segment.meta()["params"]["mode"] == "rigid" and segment.meta()["params"]["min_area"] == 0
     assert segment.meta()["inputs"]["flow"]["key"] == flow.key
     quality = json.loads(segment.file("summary.json").read_text())["quality"]
@@ -99,7 +106,8 @@ def test_rigid_refresh_on_dis_segments_dis_flow_against_the_nets_rigid_flow(worl
         assert all(np.array_equal(stored[k], initial[k]) for k in stored)
         by_hand = RigidFlow(export_path(folder / "work", 3, "train"), "cpu").flow_many(iter_part_frames(shards, part))
         rigid = load_npz(flow.file(f"rigid/{part}.npz"))
-        assert all(np.array_equal(rigid[k], r.astype(np.float16)) for k, r in by_hand.items())
+        for k, r in by_hand.items():
+            np.testing.assert_allclose(rigid[k].astype(np.float32), r, rtol=1e-3, atol=1e-3)
     assert segment.meta()["params"]["mode"] == "rigid" and segment.meta()["inputs"]["flow"]["key"] == flow.key
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import torch
 import torch.nn as nn
 
 from jdof_pipe.cache.entry import Entry
@@ -68,11 +69,15 @@ def refresh_masks(manifest: Manifest, shards: Entry, flownet: nn.Module, config:
     barrier(env)
     was_training = {name: net.training for name, net in exported.items()}
     flow_params = {"source": "dis" if flow == "dis" else "checkpoint", "checkpoint": str(path), "rigid": rigid}
-    with preserved_rng():
-        flows = build_entry(manifest, "flow", flow_params, {"shards": shards}, registry=registry,
-                            shard_index=env.rank, num_shards=env.world_size)
-        segment = build_entry(manifest, "segment", {} if mode is None else {"mode": mode}, {"flow": flows},
-                              registry=registry, shard_index=env.rank, num_shards=env.world_size)
+    threads = torch.get_num_threads()  # the stages run here, in the trainer's process: keep its threads
+    try:
+        with preserved_rng():
+            flows = build_entry(manifest, "flow", flow_params, {"shards": shards}, registry=registry,
+                                shard_index=env.rank, num_shards=env.world_size)
+            segment = build_entry(manifest, "segment", {} if mode is None else {"mode": mode}, {"flow": flows},
+                                  registry=registry, shard_index=env.rank, num_shards=env.world_size)
+    finally:
+        torch.set_num_threads(threads)
     for name, net in exported.items():
         net.train(was_training[name])
     barrier(env)
