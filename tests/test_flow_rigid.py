@@ -109,8 +109,8 @@ def test_rigid_needs_a_train_checkpoint(site) -> None:
     with pytest.raises(UserError, match="rigid: true needs a kind: train checkpoint"):
         derived_node(manifest, REG, "flow", {"source": "dis", "rigid": True}, {"shards": shards})
     with pytest.raises(UserError, match="not source: pretrain"):
-        derived_node(manifest, REG, "flow", {"source": "pretrain", "rigid": True, "checkpoint": str(folder / "train.pt")},
-                     {"shards": shards})
+        bad = {"source": "pretrain", "rigid": True, "checkpoint": str(folder / "train.pt")}
+        derived_node(manifest, REG, "flow", bad, {"shards": shards})
 
 
 def test_dis_with_rigid_keeps_the_dis_flow_and_adds_the_checkpoints_rigid_flow(site) -> None:

@@ -6,10 +6,11 @@ training shards, then for the ``segment`` stage on that flow entry (with the man
 params, ``min_area`` included; ``mode`` overrides the manifest's segment mode). Mode ``rigid``
 exports all three nets as a ``kind: train`` checkpoint instead and builds the flow entry with
 ``rigid: true``, so the segment stage compares the FlowNet's flow with the rigid flow of the
-current depth and pose; with ``flow: "dis"`` that flow entry is DIS's (the manifest's flow-stage DIS
-settings) instead of the FlowNet's, and the exported nets give only the rigid flow. Under DDP every rank builds its share of the parts
-(``shard_index = rank``) and waits for the rest. The flow entry's key is a hash of the exported
-file's bytes, so a resumed run that refreshes from the same weights reuses the same entries.
+current depth and pose; with ``flow="dis"`` that flow entry is DIS's (the manifest's flow-stage DIS
+settings) instead of the FlowNet's, and the exported nets give only the rigid flow. Under DDP every
+rank builds its share of the parts (``shard_index = rank``) and waits for the rest. The flow entry's
+key is a hash of the exported file's bytes, so a resumed run that refreshes from the same weights
+reuses the same entries. The stages run in the trainer's process, which keeps its torch threads.
 """
 
 from __future__ import annotations
