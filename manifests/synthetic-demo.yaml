@@ -51,8 +51,11 @@ stages:
     # between evaluations 50 steps apart) and a cosine lr. L_flow against the cached DIS flow
     # (flow_target initial) and the distilled FlowNet are the cold start; lambda 0.3 (L_flow is in pixels
     # of the 208x64 training size, ~6x smaller than at the paper's 1216x352): at the paper's 0.1 one
-    # training seed in three collapsed to a constant depth. No refresh: the masks a refresh can make
-    # at this budget are worse than the DIS ones (rigid mode: precision 0.1). 16 epochs, not 12, since
+    # training seed in three collapsed to a constant depth. No refresh: a rigid refresh on DIS
+    # (refresh_mode rigid, refresh_flow dis) at epoch 8 catches more movers (recall 0.76, precision
+    # 0.50) and moving-object depth got worse on each of three seeds, as it did with the exact masks
+    # (segment mode oracle): higher recall takes the movers out of the only loss that trains their
+    # depth here (dynamic_depth false). 16 epochs, not 12, since
     # the step became 1.4x faster: all and static AbsRel better on each of three seeds. flow_automask
     # 0.02: L_flow also leaves out what the warp explains worse than no warp (a car ahead moving with
     # the camera, which it otherwise drags towards infinite depth): moving-object AbsRel lower on each
