@@ -2,9 +2,10 @@
 
 Each object whose own motion is at least :data:`jdof_pipe.segmentation.quality.VISIBLE_PX` (the
 objects the mask-quality headline counts, :mod:`.sample_gt`) becomes one dynamic region, 1..k by
-decreasing area; everything else is the static region 0. No flow is read: the labels are what a
-perfect segmentation would give, so a training on them measures how much the masks themselves
-can buy (recall and precision 1 by construction). Only shards of the ``synth`` stage's world have
+decreasing area; everything else is the static region 0. No flow decides them (the segment stage
+still warps them by the flow for frame t+1, as in every mode): the labels are what a perfect
+segmentation would give, so a training on them measures how much the masks themselves can buy
+(recall and precision 1 by construction). Only shards of the ``synth`` stage's world have
 the ground truth it needs.
 """
 
