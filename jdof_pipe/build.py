@@ -123,13 +123,26 @@ def _stop_pool_workers(pool: ProcessPoolExecutor) -> None:
     pool.shutdown(wait=False, cancel_futures=True)
 
 
+def _build_here(ctx: Context, part: str, wait: bool = False) -> str:
+    """:func:`build_part` in this process, which keeps its torch thread count: a stage's part may set
+    it for a pool worker (the flow stage's nets run on one thread), and here it would outlive the part
+    (a trainer refreshing its masks would go on with one thread, slower and with other numerics)."""
+    torch = sys.modules.get("torch")
+    threads = torch.get_num_threads() if torch is not None else None
+    try:
+        return build_part(ctx, part, wait=wait)
+    finally:
+        if threads is not None:
+            torch.set_num_threads(threads)
+
+
 def build_parts(ctx: Context, parts: list[str], workers: int, pooled: bool) -> dict[str, str]:
     results: dict[str, str] = {}
     bar = progress(len(parts), ctx.stage.name, "part")
     try:
         if workers <= 1 or len(parts) <= 1 or not pooled:
             for part in parts:
-                results[part] = build_part(ctx, part)
+                results[part] = _build_here(ctx, part)
                 bar.update(1)
         else:
             mp_ctx = mp.get_context("forkserver")
@@ -163,5 +176,5 @@ def build_parts(ctx: Context, parts: list[str], workers: int, pooled: bool) -> d
     # parts another process was building: wait for its lock, then build them if it died
     for part, status in list(results.items()):
         if status == "busy":
-            results[part] = build_part(ctx, part, wait=True)
+            results[part] = _build_here(ctx, part, wait=True)
     return results

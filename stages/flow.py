@@ -18,7 +18,6 @@ Resources: 1 cpu per part for DIS; a GPU for the checkpoint source on a cluster.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 from typing import Any, Mapping
@@ -80,9 +79,10 @@ def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
 
 
 def _rigid_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
-    path = _checkpoint_path(params, manifest)
+    from jdof_pipe.cache.keys import sha256_file
+
     rigid = {"rigid": True} if params["rigid"] else {}
-    return {"checkpoint_sha256": hashlib.sha256(path.read_bytes()).hexdigest(), **rigid}
+    return {"checkpoint_sha256": sha256_file(_checkpoint_path(params, manifest)), **rigid}
 
 
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
@@ -118,8 +118,8 @@ def _parts(ctx: Context) -> list[str]:
 
 def _one_thread_in_a_pool_worker() -> None:
     """A pool worker's nets run on one thread (the parts run in parallel processes). A part built in
-    the calling process (``--workers 1``, a trainer's mask refresh) keeps that process's threads: set
-    there, one thread would outlive the part and slow the rest of the training (and change its numerics)."""
+    the calling process (``--workers 1``, a trainer's mask refresh) leaves its threads alone, also
+    where this part is the first to import torch (the builder restores them only if it had)."""
     import multiprocessing
 
     if multiprocessing.parent_process() is not None:

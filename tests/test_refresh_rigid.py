@@ -123,3 +123,25 @@ def test_a_bad_mode_is_a_user_error(world) -> None:
         refresh_masks(m, shards, nets.flow, config, 1, folder / "work", ENV, REG, flow="dis")
     with pytest.raises(UserError, match="flow must be one of"):
         refresh_masks(m, shards, nets.flow, config, 1, folder / "work", ENV, REG, mode="rigid", nets=nets, flow="raft")
+
+
+def test_a_part_built_in_this_process_leaves_torch_threads_as_they_were(monkeypatch) -> None:
+    """The builder's in-process path restores torch's thread count after each part, whatever the
+    stage's part set (what a pool worker's one-thread setting must not do to a trainer)."""
+    from types import SimpleNamespace
+
+    import jdof_pipe.build as build
+
+    def one_thread_part(ctx, part, wait=False):
+        torch.set_num_threads(1)
+        return "built"
+
+    monkeypatch.setattr(build, "build_part", one_thread_part)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        ctx = SimpleNamespace(stage=SimpleNamespace(name="toy"))
+        assert build.build_parts(ctx, ["p0", "p1"], workers=1, pooled=True) == {"p0": "built", "p1": "built"}
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(threads)

@@ -10,14 +10,14 @@ current depth and pose; with ``flow="dis"`` that flow entry is DIS's (the manife
 settings) instead of the FlowNet's, and the exported nets give only the rigid flow. Under DDP every
 rank builds its share of the parts (``shard_index = rank``) and waits for the rest. The flow entry's
 key is a hash of the exported file's bytes, so a resumed run that refreshes from the same weights
-reuses the same entries. The stages run in the trainer's process, which keeps its torch threads.
+reuses the same entries. The stages run in the trainer's process, which keeps its torch threads
+(:func:`jdof_pipe.build.build_parts`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import torch
 import torch.nn as nn
 
 from jdof_pipe.cache.entry import Entry
@@ -70,15 +70,11 @@ def refresh_masks(manifest: Manifest, shards: Entry, flownet: nn.Module, config:
     barrier(env)
     was_training = {name: net.training for name, net in exported.items()}
     flow_params = {"source": "dis" if flow == "dis" else "checkpoint", "checkpoint": str(path), "rigid": rigid}
-    threads = torch.get_num_threads()  # the stages run here, in the trainer's process: keep its threads
-    try:
-        with preserved_rng():
-            flows = build_entry(manifest, "flow", flow_params, {"shards": shards}, registry=registry,
-                                shard_index=env.rank, num_shards=env.world_size)
-            segment = build_entry(manifest, "segment", {} if mode is None else {"mode": mode}, {"flow": flows},
-                                  registry=registry, shard_index=env.rank, num_shards=env.world_size)
-    finally:
-        torch.set_num_threads(threads)
+    with preserved_rng():
+        flows = build_entry(manifest, "flow", flow_params, {"shards": shards}, registry=registry,
+                            shard_index=env.rank, num_shards=env.world_size)
+        segment = build_entry(manifest, "segment", {} if mode is None else {"mode": mode}, {"flow": flows},
+                              registry=registry, shard_index=env.rank, num_shards=env.world_size)
     for name, net in exported.items():
         net.train(was_training[name])
     barrier(env)
