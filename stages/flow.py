@@ -7,11 +7,14 @@ Params:    ``source`` (``dis`` needs no training; ``checkpoint`` uses a FlowNet 
            ``dis_preset`` and the ``dis_<option>`` overrides of single DIS settings
            (:mod:`jdof_pipe.flow.dis`; null = the preset's), ``checkpoint``, ``rigid`` (with a
            ``kind: train`` checkpoint: also its DepthNet + PoseNet's rigid flow; with ``source: dis``
-           the flow is DIS's and the checkpoint gives only the rigid flow), ``batch_size``, ``device``.
+           the flow is DIS's and the checkpoint gives only the rigid flow), ``backward`` (with ``rigid:
+           true``: also both flows t -> t-1), ``batch_size``, ``device``.
 Outputs:   ``flow/<part>.npz``  one array per sample key, (H, W, 2) float16 pixels at the working size
            ``rigid/<part>.npz`` with ``rigid: true``: the same keys, the rigid flow t -> t+1 of the
                                 checkpoint's depth (frame t) and pose (pair t, t+1) with the sample's K
                                 (:mod:`jdof_pipe.flow.rigid`), (H, W, 2) float16 pixels
+           ``back/<part>.npz``, ``rigid_back/<part>.npz`` with ``backward: true``: the flow and the
+                                rigid flow t -> t-1 (depth of frame t, pose of the pair (t-1, t) inverted)
            ``summary.json``     the source (and ``rigid: true``) and the mean flow magnitude per part
 Resources: 1 cpu per part for DIS; a GPU for the checkpoint source on a cluster.
 """
@@ -54,6 +57,10 @@ PARAMS = {
     "rigid": Param(False, bool, "also write rigid/<part>.npz: the rigid flow of the checkpoint's DepthNet and "
                    "PoseNet (a kind: train checkpoint; for segment mode rigid). With source: dis the flow "
                    "stays DIS's and the checkpoint gives only the rigid flow", keyed=False),
+    # keyed through _key_extra, and only when set
+    "backward": Param(False, bool, "with rigid: true, also write the flow and the rigid flow t -> t-1 "
+                      "(back/, rigid_back/): segment mode rigid then tests a pixel whose rigid flow t -> t+1 "
+                      "leaves the image against t-1 instead", keyed=False),
     "batch_size": Param(8, int, "FlowNet batch size", minimum=1, keyed=False),
     "device": Param("auto", str, "cpu, cuda or auto (cuda when available)", keyed=False),
 }
@@ -76,13 +83,17 @@ def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
     if params["rigid"] and not params["checkpoint"]:
         raise UserError(f"{manifest.where('stages', 'flow', 'params', 'rigid')}: rigid: true needs a kind: train "
                         "checkpoint (params checkpoint: its DepthNet + PoseNet give the rigid flow)")
+    if params["backward"] and not params["rigid"]:
+        raise UserError(f"{manifest.where('stages', 'flow', 'params', 'backward')}: backward: true needs rigid: "
+                        "true (the backward flows serve segment mode rigid)")
 
 
 def _rigid_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
     from jdof_pipe.cache.keys import sha256_file
 
     rigid = {"rigid": True} if params["rigid"] else {}
-    return {"checkpoint_sha256": sha256_file(_checkpoint_path(params, manifest)), **rigid}
+    backward = {"backward": True} if params["backward"] else {}
+    return {"checkpoint_sha256": sha256_file(_checkpoint_path(params, manifest)), **rigid, **backward}
 
 
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
@@ -131,13 +142,12 @@ def _one_thread_in_a_pool_worker() -> None:
 def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     import numpy as np
 
-    from jdof_pipe.flow.layout import flow_file, stats_file
+    from jdof_pipe.flow.layout import stats_file
 
     if p_is_net(ctx.params) or ctx.params["rigid"]:
         _one_thread_in_a_pool_worker()
 
     from jdof_pipe.data.shard_entry import iter_part_frames
-    from jdof_pipe.npzio import save_npz
 
     p = ctx.params
     samples = iter_part_frames(ctx.inputs["shards"], part)
@@ -149,8 +159,11 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
             from jdof_pipe.flow.rigid import RigidFlow
 
             samples = list(samples)
-            rigids = RigidFlow(_checkpoint_path(p, ctx.manifest), p["device"]).flow_many(samples, p["batch_size"])
-            save_npz(w.path(flow_file(part, rigid=True)), {k: v.astype(np.float16) for k, v in rigids.items()})
+            rigid = RigidFlow(_checkpoint_path(p, ctx.manifest), p["device"])
+            _save(w, part, True, False, rigid.flow_many(samples, p["batch_size"]))
+            if p["backward"]:
+                _save(w, part, True, True, rigid.flow_many(samples, p["batch_size"], backward=True))
+                _save(w, part, False, True, {s["key"]: dis(s["cur"], s["prev"]) for s in samples})
         flows = {s["key"]: dis(s["cur"], s["next"]) for s in samples}
     else:
         from jdof_pipe.flow.checkpoint import CheckpointFlow
@@ -160,14 +173,30 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
         if p["rigid"]:
             from jdof_pipe.flow.rigid import RigidFlow, flow_and_rigid
 
-            flows, rigids = flow_and_rigid(samples, net, RigidFlow(path, p["device"]), p["batch_size"])
-            save_npz(w.path(flow_file(part, rigid=True)), {k: v.astype(np.float16) for k, v in rigids.items()})
+            samples = list(samples) if p["backward"] else samples
+            rigid = RigidFlow(path, p["device"])
+            flows, rigids = flow_and_rigid(samples, net, rigid, p["batch_size"])
+            _save(w, part, True, False, rigids)
+            if p["backward"]:
+                back = [{**s, "next": s["prev"]} for s in samples]
+                _save(w, part, True, True, rigid.flow_many(samples, p["batch_size"], backward=True))
+                _save(w, part, False, True, net.flow_many(back, p["batch_size"]))
         else:
             flows = net.flow_many(samples, p["batch_size"])
-    save_npz(w.path(flow_file(part)), {k: v.astype(np.float16) for k, v in flows.items()})
+    _save(w, part, False, False, flows)
     mags = [float(np.linalg.norm(v, axis=-1).mean()) for v in flows.values()]
     w.path(stats_file(part)).write_text(json.dumps({"samples": len(flows), "mean_magnitude_px":
                                                     float(np.mean(mags)) if mags else 0.0}) + "\n")
+
+
+def _save(w: PartWriter, part: str, rigid: bool, backward: bool, flows: Mapping[str, Any]) -> None:
+    """One part's flows as float16 (:func:`jdof_pipe.flow.layout.flow_file` names the file)."""
+    import numpy as np
+
+    from jdof_pipe.flow.layout import flow_file
+    from jdof_pipe.npzio import save_npz
+
+    save_npz(w.path(flow_file(part, rigid, backward)), {k: np.asarray(v).astype(np.float16) for k, v in flows.items()})
 
 
 def _finalize(ctx: Context, w: PartWriter) -> None:
@@ -181,12 +210,15 @@ def _finalize(ctx: Context, w: PartWriter) -> None:
               "pretrain": f"flow-pretrain {ctx.inputs.get('flownet')}",
               "checkpoint": f"checkpoint {ctx.params['checkpoint']}"}[ctx.params["source"]]
     rigid = {"rigid": True} if ctx.params["rigid"] else {}
-    w.path("summary.json").write_text(json.dumps({"source": source, **rigid, "parts": stats}, indent=1) + "\n")
+    backward = {"backward": True} if ctx.params["backward"] else {}
+    w.path("summary.json").write_text(json.dumps({"source": source, **rigid, **backward, "parts": stats},
+                                                 indent=1) + "\n")
 
 
 STAGE = Stage(
     name="flow", version="2", doc="forward flow t -> t+1 of each triplet's centre frame (DIS or FlowNet)",
-    params=PARAMS, outputs=["flow/*.npz", "rigid/*.npz", "summary.json"], parts=_parts, run_part=_run_part,
+    params=PARAMS, outputs=["flow/*.npz", "rigid/*.npz", "back/*.npz", "rigid_back/*.npz", "summary.json"],
+    parts=_parts, run_part=_run_part,
     finalize=_finalize, inputs=_inputs, key_extra=_key_extra, validate=_validate,
     resources=Resources(cpus=1, mem="4G", time="01:00:00"),
 )

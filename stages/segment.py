@@ -8,7 +8,9 @@ Params:    ``mode`` (``paper``: the paper's edge-based segmentation; ``residual`
            ``contact``: the paper's regions where the flow, read as a static point under the
            fitted ego-motion, floats above the ground or sinks below it
            (:mod:`jdof_pipe.segmentation.contact`); ``rigid``: where the flow disagrees with the flow entry's ``rigid`` arrays, the rigid
-           flow of a checkpoint's depth and pose, :mod:`jdof_pipe.segmentation.rigid`; ``oracle``:
+           flow of a checkpoint's depth and pose, :mod:`jdof_pipe.segmentation.rigid` (where the flow
+           entry also has the flows t -> t-1, flow params ``backward: true``, a pixel whose rigid
+           flow leaves the image is tested against t-1); ``oracle``:
            the synthetic world's exact masks, no flow read, :mod:`jdof_pipe.segmentation.oracle`),
            ``min_area`` (px at 352x1216, scaled with the image area), ``threshold``, and for
            ``rigid`` mode ``rigid_px`` and ``rigid_ratio`` (keyed only in that mode).
@@ -80,7 +82,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     from jdof_pipe.errors import UserError
     from jdof_pipe.npzio import save_npz
     from jdof_pipe.segmentation import region_stats, segment_motion
-    from jdof_pipe.flow.layout import load_flows
+    from jdof_pipe.flow.layout import has_backward, load_flows
     from jdof_pipe.segmentation.layout import labels_file, quality_file, regions_file
     from jdof_pipe.segmentation.oracle import oracle_labels
     from jdof_pipe.segmentation.quality import add_counts, empty_counts, frame_counts
@@ -95,6 +97,9 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     world, no_gt = world_of(shards)
     flows = load_flows(flow_entry, part)
     rigids = load_rigid_flows(flow_entry, part, flows) if p["mode"] == "rigid" else {}
+    backs = ({}, {})  # the flows t -> t-1, where the flow entry has them (flow params backward: true)
+    if p["mode"] == "rigid" and has_backward(flow_entry):
+        backs = tuple(load_rigid_flows(flow_entry, part, flows, backward=True, rigid=r) for r in (False, True))
     labels, labels_t1, rows = {}, {}, []
     counts, without_gt = empty_counts(), 0
     for key in sorted(flows):
@@ -110,10 +115,10 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
                                 f"has none ({no_gt or 'not a frame of the world'})")
             lab = oracle_labels(gt.obj, gt.motion)
         else:
-            rigid = rigids[key].astype(np.float32) if key in rigids else None
+            rigid, back, rigid_back = (a[key].astype(np.float32) if key in a else None for a in (rigids, *backs))
             lab = segment_motion(flow, mode=p["mode"], min_area=p["min_area"], threshold=p["threshold"],
                                  K=intrinsics_at(K, size, flow.shape), rigid=rigid, rigid_px=p["rigid_px"],
-                                 rigid_ratio=p["rigid_ratio"]).astype(np.uint8)
+                                 rigid_ratio=p["rigid_ratio"], flow_back=back, rigid_back=rigid_back).astype(np.uint8)
         labels[key], labels_t1[key] = lab, warp_labels(lab, flow)
         for r in region_stats(lab, flow):
             rows.append({"key": key, "shard": part, **r, "flow_entry": flow_entry.key, "params_hash": _params_hash(p)})

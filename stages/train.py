@@ -101,6 +101,10 @@ PARAMS = {
                           "paper) or dis (DIS with the flow stage's settings; refresh_mode rigid only: DIS's "
                           "flow against the rigid flow of the current DepthNet + PoseNet)",
                           choices=REFRESH_FLOWS, keyed=False),
+    # keyed through _key_extra, and only when set
+    "refresh_backward": Param(False, bool, "refresh_mode rigid: also the flows t -> t-1 (flow param backward), so "
+                              "a pixel whose rigid flow t -> t+1 leaves the image is tested against frame t-1",
+                              keyed=False),
     "refresh_every": Param(10, int, "refresh the masks from the current FlowNet every N epochs (0 = never)",
                            minimum=0),
     "checkpoint_every": Param(200, int, "work checkpoint every N steps (0 = only at epoch ends)", minimum=0,
@@ -143,10 +147,13 @@ def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
     if params["flownet_init"] == "pretrain" and params["init_checkpoint"]:
         raise UserError(f"{manifest.where('stages', 'train', 'params')}: flownet_init: pretrain and "
                         "init_checkpoint both set the FlowNet's weights; keep one")
-    if params["refresh_flow"] == "dis" and (params["refresh_mode"] or
-                                            (manifest.stage_params.get("segment") or {}).get("mode")) != "rigid":
+    rigid = (params["refresh_mode"] or (manifest.stage_params.get("segment") or {}).get("mode")) == "rigid"
+    if params["refresh_flow"] == "dis" and not rigid:
         raise UserError(f"{manifest.where('stages', 'train', 'params', 'refresh_flow')}: refresh_flow: dis needs "
                         "refresh_mode: rigid (DIS alone would remake the initial masks)")
+    if params["refresh_backward"] and not rigid:
+        raise UserError(f"{manifest.where('stages', 'train', 'params', 'refresh_backward')}: refresh_backward: true "
+                        "needs refresh_mode: rigid (the flows t -> t-1 serve the rigid test)")
 
 
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
@@ -154,6 +161,8 @@ def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
     extra: dict[str, Any] = {} if margin is None else {"flow_automask": float(margin)}
     if params.get("refresh_flow", "flownet") != "flownet":
         extra["refresh_flow"] = params["refresh_flow"]
+    if params.get("refresh_backward"):
+        extra["refresh_backward"] = True
     if not params.get("init_checkpoint"):
         return extra
     from jdof_pipe.cache.keys import sha256_file

@@ -12,8 +12,10 @@ import torch
 import yaml
 
 from jdof_pipe.checkpoint import save_flownet, save_nets
+from jdof_pipe.data.shard_entry import iter_part_frames
 from jdof_pipe.derive import build_entry
 from jdof_pipe.errors import UserError
+from jdof_pipe.flow.dis import DisFlow
 from jdof_pipe.geometry import flow_from_depth_pose
 from jdof_pipe.manifest import load_manifest
 from jdof_pipe.models import FlowNet, JointNets, ModelConfig, PoseConfig, UNetConfig
@@ -52,13 +54,15 @@ def constant_nets() -> JointNets:
     return nets
 
 
-def expected_rigid(K: np.ndarray) -> np.ndarray:
+def expected_rigid(K: np.ndarray, backward: bool = False) -> np.ndarray:
     """By hand: depth from monodepth2's mapping of the constant disparity, T from POSE's rotation and
-    translation; ``(H, W, 2)`` float64."""
+    translation (``backward``: the flow t -> t-1, T inverted: the PoseNet's POSE is the pair (t-1, t)'s);
+    ``(H, W, 2)`` float64."""
     disp = 1.0 / (1.0 + np.exp(-DISP_LOGIT))
     depth = 1.0 / (1.0 / CONFIG.max_depth + (1.0 / CONFIG.min_depth - 1.0 / CONFIG.max_depth) * disp)
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = rot_y(POSE[1]), POSE[3:]
+    T = np.linalg.inv(T) if backward else T
     flow = flow_from_depth_pose(torch.full((1, 1, H, W), depth, dtype=torch.float64), torch.from_numpy(T)[None],
                                 torch.from_numpy(K)[None])
     return flow[0].permute(1, 2, 0).numpy()
@@ -128,3 +132,27 @@ def test_dis_with_rigid_keeps_the_dis_flow_and_adds_the_checkpoints_rigid_flow(s
         np.testing.assert_allclose(rigid[key].astype(np.float64), expected_rigid(K), rtol=2e-3, atol=2e-3)
     summary = json.loads(entry.file("summary.json").read_text())
     assert summary["rigid"] is True and summary["source"].startswith("dis")
+
+
+def test_backward_adds_both_flows_to_frame_t_minus_1(site) -> None:
+    folder, manifest, shards = site
+    path = folder / "train.pt"
+    entry = build_entry(manifest, "flow", params(path, rigid=True, backward=True), {"shards": shards}, registry=REG)
+    rigid_only = derived_node(manifest, REG, "flow", params(path, rigid=True), {"shards": shards})
+    assert entry.key != rigid_only.key and entry.meta()["extra"]["backward"] is True
+    back, rigid_back = (load_npz(entry.file(f"{n}/{PART}.npz")) for n in ("back", "rigid_back"))
+    for key, K in KS.items():
+        np.testing.assert_allclose(rigid_back[key].astype(np.float64), expected_rigid(K, backward=True),
+                                   rtol=2e-3, atol=2e-3)
+        assert np.abs(expected_rigid(K, backward=True) + expected_rigid(K)).max() > 0.1  # not just -forward
+        np.testing.assert_allclose(back[key].astype(np.float32), np.broadcast_to(FLOWNET_OUT, (H, W, 2)), atol=1e-3)
+    assert json.loads(entry.file("summary.json").read_text())["backward"] is True
+    # DIS: the flow t -> t-1 is DIS's on (t, t-1)
+    dis = build_entry(manifest, "flow", {**params(path, rigid=True, backward=True), "source": "dis"},
+                      {"shards": shards}, registry=REG)
+    frames = {s["key"]: s for s in iter_part_frames(shards, PART)}
+    for key, back in load_npz(dis.file(f"back/{PART}.npz")).items():
+        np.testing.assert_array_equal(back, DisFlow()(frames[key]["cur"], frames[key]["prev"]).astype(np.float16))
+    np.testing.assert_array_equal(load_npz(dis.file(f"rigid_back/{PART}.npz"))["a"], rigid_back["a"])
+    with pytest.raises(UserError, match="backward: true needs rigid: true"):
+        derived_node(manifest, REG, "flow", {"source": "dis", "backward": True}, {"shards": shards})

@@ -14,12 +14,14 @@ import yaml
 from jdof_pipe.checkpoint import load_checkpoint
 from jdof_pipe.data.shard_entry import iter_part_frames
 from jdof_pipe.errors import UserError
+from jdof_pipe.flow.dis import DisFlow
 from jdof_pipe.flow.rigid import RigidFlow
 from jdof_pipe.manifest import load_manifest
 from jdof_pipe.models import JointNets, ModelConfig
 from jdof_pipe.npzio import load_npz
 from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
+from jdof_pipe.segmentation import segment_motion
 from jdof_pipe.train.ddp import DistEnv
 from jdof_pipe.train.refresh import export_path, refresh_masks
 from tests.helpers import REG, UPSTREAM, quiet
@@ -109,6 +111,36 @@ def test_rigid_refresh_on_dis_segments_dis_flow_against_the_nets_rigid_flow(worl
         for k, r in by_hand.items():
             np.testing.assert_allclose(rigid[k].astype(np.float32), r, rtol=1e-3, atol=1e-3)
     assert segment.meta()["params"]["mode"] == "rigid" and segment.meta()["inputs"]["flow"]["key"] == flow.key
+
+
+def test_a_backward_refresh_adds_the_flows_to_t_minus_1_and_the_masks_use_them(world) -> None:
+    folder, m, shards = world
+    config = ModelConfig.from_dict(TINY)
+    torch.manual_seed(2)
+    nets = JointNets(config)
+    flow, segment = refresh_masks(m, shards, nets.flow, config, 5, folder / "work", ENV, REG, mode="rigid", nets=nets,
+                                  flow="dis", backward=True)
+    assert flow.meta()["params"]["backward"] is True and segment.meta()["inputs"]["flow"]["key"] == flow.key
+    dis = DisFlow.from_params(m.stage_params.get("flow") or {})
+    rigid = RigidFlow(export_path(folder / "work", 5, "train"), "cpu")
+    params = segment.meta()["params"]
+    for part in flow.parts():
+        frames = list(iter_part_frames(shards, part))
+        back, rigid_back, fwd, rig = (load_npz(flow.file(f"{n}/{part}.npz"))
+                                      for n in ("back", "rigid_back", "flow", "rigid"))
+        by_hand = rigid.flow_many(frames, backward=True)
+        labels = load_npz(segment.file(f"labels/{part}.npz"))
+        for s in frames:
+            k = s["key"]
+            np.testing.assert_array_equal(back[k], dis(s["cur"], s["prev"]).astype(np.float16))
+            assert np.abs(back[k].astype(np.float32) - fwd[k].astype(np.float32)).max() > 0.5  # t-1, not t+1
+            np.testing.assert_allclose(rigid_back[k].astype(np.float32), by_hand[k], rtol=1e-3, atol=1e-3)
+            f32 = [a[k].astype(np.float32) for a in (fwd, rig, back, rigid_back)]
+            np.testing.assert_array_equal(labels[k], segment_motion(
+                f32[0], mode="rigid", min_area=params["min_area"], rigid=f32[1], rigid_px=params["rigid_px"],
+                rigid_ratio=params["rigid_ratio"], flow_back=f32[2], rigid_back=f32[3]))
+    with pytest.raises(UserError, match="backward flows need mode rigid"):
+        refresh_masks(m, shards, nets.flow, config, 1, folder / "work", ENV, REG, backward=True)
 
 
 def test_a_bad_mode_is_a_user_error(world) -> None:

@@ -19,9 +19,9 @@ K = np.array([[F, 0.0, W / 2], [0.0, F, H / 2], [0.0, 0.0, 1.0]])
 BOX = (-1.0, 1.0, -0.5, 1.65, 12.0)  # x0, x1, y0, y1 (m, camera t), depth: a box standing on the road ahead
 
 
-def scene() -> tuple[np.ndarray, np.ndarray]:
-    """Rigid flow ``(H, W, 2)`` of a camera 1.65 m above a road driving 1 m forward (sky at 100 m), and
-    the box's mask ``(H, W)``."""
+def scene(forward: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid flow ``(H, W, 2)`` of a camera 1.65 m above a road driving ``forward`` m forward (sky at
+    100 m; -1: the flow t -> t-1 of the same drive), and the box's mask ``(H, W)``."""
     v, u = np.mgrid[0:H, 0:W].astype(np.float64)
     dx, dy = (u - K[0, 2]) / F, (v - K[1, 2]) / F
     with np.errstate(divide="ignore"):
@@ -30,7 +30,7 @@ def scene() -> tuple[np.ndarray, np.ndarray]:
     box = (dx * zb >= x0) & (dx * zb <= x1) & (dy * zb >= y0) & (dy * zb <= y1) & (zb < z)
     z = np.where(box, zb, z)
     T = np.eye(4)
-    T[2, 3] = -1.0
+    T[2, 3] = -forward
     rigid = flow_from_depth_pose(torch.from_numpy(z)[None, None], torch.from_numpy(T)[None],
                                  torch.from_numpy(K)[None])
     return rigid[0].permute(1, 2, 0).numpy().astype(np.float32), box
@@ -99,3 +99,50 @@ def test_rigid_mode_needs_a_rigid_flow_of_the_same_shape() -> None:
     bad[3, 3, 0] = np.inf
     with pytest.raises(UserError, match="rigid flow has NaN or infinite"):
         segment_motion(rigid, mode="rigid", rigid=bad)
+
+
+def leaves_view(rigid: np.ndarray) -> np.ndarray:
+    """Where a pixel moved by ``rigid`` lands outside the image."""
+    v, u = np.mgrid[0:H, 0:W]
+    x, y = u + rigid[..., 0], v + rigid[..., 1]
+    return (x < 0) | (x > W - 1) | (y < 0) | (y > H - 1)
+
+
+def test_with_the_flows_to_t_minus_1_a_pixel_that_leaves_the_view_is_tested_backwards() -> None:
+    rigid, box = scene()
+    rigid_back, _ = scene(forward=-1.0)
+    gone = leaves_view(rigid)
+    bottom = gone & (np.mgrid[0:H, 0:W][0] > H - 12)
+    assert bottom.sum() > 2000 and not (gone & box).any() and not leaves_view(rigid_back)[bottom].any()
+    # the flow fails where the rigid flow leaves the image (nothing to match in t+1): 0 there; the box
+    # moves 3 px right, seen from both frames; the flow to t-1 is right everywhere
+    flow = np.where(gone[..., None], 0.0, rigid).astype(np.float32)
+    flow[box, 0] += 3.0
+    back = rigid_back.copy()
+    back[box, 0] -= 3.0
+    forward_only = segment_motion(flow, mode="rigid", rigid=rigid)
+    assert (forward_only[bottom] > 0).mean() > 0.95  # the flow's failure reads as motion
+    both = segment_motion(flow, mode="rigid", rigid=rigid, flow_back=back, rigid_back=rigid_back)
+    assert both.max() == 1 and (both[bottom] == 0).all()
+    edge = ring(box)
+    assert (both[box & ~edge] == 1).all() and (both[~box & ~edge] == 0).all()
+    # where the flow to t-1 disagrees too, the out-of-view pixel moves
+    patch = bottom & (np.mgrid[0:H, 0:W][1] > W // 2 - 60) & (np.mgrid[0:H, 0:W][1] < W // 2 + 60)
+    back[patch, 0] += 4.0
+    moved = segment_motion(flow, mode="rigid", rigid=rigid, flow_back=back, rigid_back=rigid_back)
+    assert moved.max() == 2 and (moved[patch & ~ring(patch)] > 0).all() and (moved[bottom & ~patch] == 0).mean() > 0.95
+    with pytest.raises(UserError, match="go together"):
+        segment_motion(flow, mode="rigid", rigid=rigid, flow_back=back)
+
+
+def test_in_view_by_hand_on_a_block_grid() -> None:
+    from jdof_pipe.segmentation.rigid import in_view
+
+    # 2x2 blocks of a 4x6 image: block centres at x 0.5, 2.5, 4.5 and y 0.5, 2.5; the last column is x 5
+    grid = np.zeros((2, 3, 2), np.float32)
+    grid[0, 0] = (-0.5, 0.0)   # lands on x 0: in
+    grid[0, 1] = (-2.6, 0.0)   # x -0.1: out
+    grid[0, 2] = (0.5, 0.0)    # x 5.0: in
+    grid[1, 0] = (0.0, 0.6)    # y 3.1: out
+    grid[1, 2] = (0.6, 0.0)    # x 5.1: out
+    np.testing.assert_array_equal(in_view(grid, 2, (4, 6)), [[True, False, True], [False, True, False]])

@@ -250,7 +250,7 @@ def test_mask_dynamic_adds_the_masks_input_to_monodepth2() -> None:
     assert _inputs({**params, "method": "monodepth2", "mask_dynamic": True}, None)["masks"] == "segment"  # type: ignore[arg-type]
 
 
-def test_refresh_flow_dis_is_keyed_only_when_set_and_needs_rigid_mode(tmp_path) -> None:
+def test_refresh_flow_dis_and_backward_are_keyed_only_when_set_and_need_rigid_mode(tmp_path) -> None:
     import yaml
 
     from jdof_pipe.errors import UserError
@@ -271,3 +271,8 @@ def test_refresh_flow_dis_is_keyed_only_when_set_and_needs_rigid_mode(tmp_path) 
     assert dis.extra["refresh_flow"] == "dis" and "refresh_flow" not in plain.extra
     with pytest.raises(UserError, match="refresh_flow: dis needs refresh_mode: rigid"):
         node({"refresh_flow": "dis"})
+    both = node({"refresh_mode": "rigid", "refresh_flow": "dis", "refresh_backward": True})
+    assert node({"refresh_mode": "rigid", "refresh_flow": "dis", "refresh_backward": False}).key == dis.key != both.key
+    assert both.extra["refresh_backward"] is True and "refresh_backward" not in dis.extra
+    with pytest.raises(UserError, match="refresh_backward: true needs refresh_mode: rigid"):
+        node({"refresh_backward": True})

@@ -3,6 +3,8 @@ segment stage, the trainer's cached-flow join, ``cache show-sample`` and the rig
 
     flow/<part>.npz    {sample key: (H, W, 2) float16 flow t -> t+1, px of the shard's working size}
     rigid/<part>.npz   the same for the rigid flow of a checkpoint's depth + pose (``rigid: true``)
+    back/<part>.npz    with ``backward: true``: the flow t -> t-1 of the same source
+    rigid_back/<part>.npz  with ``backward: true``: the rigid flow t -> t-1
     stats/<part>.json  {samples, mean_magnitude_px, ...}
     summary.json       the whole entry (finalize)
 """
@@ -15,18 +17,26 @@ from jdof_pipe.cache.entry import Entry
 from jdof_pipe.npzio import load_npz
 
 
-def flow_file(part: str, rigid: bool = False) -> str:
-    """The entry-relative path of one part's flows (or rigid flows)."""
-    return f"{'rigid' if rigid else 'flow'}/{part}.npz"
+def flow_file(part: str, rigid: bool = False, backward: bool = False) -> str:
+    """The entry-relative path of one part's flows (or rigid flows), t -> t+1 or (``backward``) t -> t-1."""
+    folder = ("rigid" if rigid else "flow") if not backward else ("rigid_back" if rigid else "back")
+    return f"{folder}/{part}.npz"
 
 
 def stats_file(part: str) -> str:
     return f"stats/{part}.json"
 
 
-def load_flows(flow: Entry, part: str, rigid: bool = False) -> dict[str, np.ndarray]:
+def load_flows(flow: Entry, part: str, rigid: bool = False, backward: bool = False) -> dict[str, np.ndarray]:
     """``{sample key: (H, W, 2) float16}`` of one part."""
-    return load_npz(flow.file(flow_file(part, rigid)))
+    return load_npz(flow.file(flow_file(part, rigid, backward)))
+
+
+def has_backward(flow: Entry) -> bool:
+    """Whether the entry holds backward flows (flow params ``backward: true``): every part's
+    ``back`` and ``rigid_back`` files."""
+    return bool(flow.parts()) and all(flow.file(flow_file(p, r, True)).is_file() for p in flow.parts()
+                                      for r in (False, True))
 
 
 def flow_files(flow: Entry) -> list:

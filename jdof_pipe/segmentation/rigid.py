@@ -18,6 +18,12 @@ the displacement, where flow, depth and pose errors all grow (near road, image b
 pixel whose flow is 20 % off a large rigid flow stays static at ratio 0.3. The decisions become
 regions as in residual mode (:mod:`.moving`: majority vote, closing, 8-connected components,
 small regions dropped, static components -> 0, moving ones 1..k by area).
+
+With the flows t -> t-1 as well (the ``flow`` stage's ``backward: true``), a pixel whose rigid flow
+t -> t+1 leaves the image is tested against t-1 instead: it has no match in frame t+1, so the
+flow's error there is no evidence of motion (the near road along the lower border of a forward
+drive, where DIS makes most of its static false positives), while it is still seen in t-1. Pixels
+that stay in view are tested forward only, as without the backward flows.
 """
 
 from __future__ import annotations
@@ -43,30 +49,50 @@ def disagrees(flow: np.ndarray, rigid: np.ndarray, px: float, ratio: float) -> n
     return err > np.maximum(np.float32(px), np.float32(ratio) * mag)
 
 
+def in_view(rigid: np.ndarray, block: int, shape: tuple[int, int]) -> np.ndarray:
+    """``(h, w)`` bool on the ``block`` grid: where the block centre, moved by ``rigid`` ``(h, w, 2)``
+    (the block means of a rigid flow, px), stays inside an image of ``shape = (H, W)``."""
+    c = (block - 1) / 2.0
+    x = np.arange(rigid.shape[1], dtype=np.float32)[None, :] * block + c + rigid[..., 0]
+    y = np.arange(rigid.shape[0], dtype=np.float32)[:, None] * block + c + rigid[..., 1]
+    return (x >= 0) & (x <= shape[1] - 1) & (y >= 0) & (y <= shape[0] - 1)
+
+
 def segment_rigid(flow: np.ndarray, rigid: np.ndarray, min_area: float, px: float = PX, ratio: float = RATIO,
-                  bridge: float = 8.0, block: int = 2) -> np.ndarray:
+                  bridge: float = 8.0, block: int = 2, back: np.ndarray | None = None,
+                  rigid_back: np.ndarray | None = None) -> np.ndarray:
     """Rigid-mode labels for ``flow`` and ``rigid`` ``(H, W, 2)`` float32 -> ``(H, W)`` uint8, 0 = static,
-    1..k moving regions by area (module docstring).
+    1..k moving regions by area (module docstring). ``back``, ``rigid_back``: the flow and the rigid
+    flow t -> t-1 (both or neither), the test where the rigid flow t -> t+1 leaves the image.
 
     min_area, px, bridge and block in px of this image (``segment_motion`` passes them already scaled).
     """
     h, w = flow.shape[:2]
-    moving = disagrees(grid_mean(flow, block), grid_mean(rigid, block), px, ratio)
+    rigid_grid = grid_mean(rigid, block)
+    moving = disagrees(grid_mean(flow, block), rigid_grid, px, ratio)
+    if back is not None and rigid_back is not None:
+        behind = disagrees(grid_mean(back, block), grid_mean(rigid_back, block), px, ratio)
+        moving = np.where(in_view(rigid_grid, block, (h, w)), moving, behind)
     return moving_labels(moving, min_area, bridge, block, (h, w))
 
 
-def load_rigid_flows(flow_entry: "Entry", part: str, keys: Iterable[str]) -> dict[str, np.ndarray]:
+def load_rigid_flows(flow_entry: "Entry", part: str, keys: Iterable[str], backward: bool = False,
+                     rigid: bool = True) -> dict[str, np.ndarray]:
     """``{key: (H, W, 2) float16}``: a flow entry's rigid flows of one part (``rigid/<part>.npz``,
-    written by the flow stage with ``rigid: true``), one for each of ``keys``; a UserError when the
-    entry has none or lacks a key."""
+    written by the flow stage with ``rigid: true``; ``backward``: ``rigid_back/``, or with ``rigid=False``
+    the flows t -> t-1 ``back/``), one for each of ``keys``; a UserError when the entry has none or
+    lacks a key."""
     from jdof_pipe.errors import UserError
     from jdof_pipe.flow.layout import flow_file
     from jdof_pipe.npzio import load_npz
 
-    path = flow_entry.file(flow_file(part, rigid=True))
+    name = flow_file(part, rigid=rigid, backward=backward)
+    path = flow_entry.file(name)
     if not path.is_file():
-        raise UserError(f"{flow_entry.path}: segment mode rigid needs the flow entry's rigid flows (rigid/{part}.npz): "
-                        "build it with flow params source: checkpoint, rigid: true and a kind: train checkpoint")
+        what = ("rigid flows" if rigid else "flows") + (" t -> t-1" if backward else "")
+        raise UserError(f"{flow_entry.path}: segment mode rigid needs the flow entry's {what} ({name}): build it "
+                        "with flow params rigid: true (backward: true for the flows t -> t-1) and a kind: train "
+                        "checkpoint")
     rigids = load_npz(path)
     missing = sorted(set(keys) - set(rigids))
     if missing:

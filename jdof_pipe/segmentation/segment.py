@@ -95,6 +95,7 @@ def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None
                    bridge: float = 8.0, block: int = 2, K: np.ndarray | None = None,
                    residual_threshold: float = RESIDUAL_THRESHOLD, residual_ratio: float = RESIDUAL_RATIO,
                    rigid: np.ndarray | None = None, rigid_px: float = RIGID_PX, rigid_ratio: float = RIGID_RATIO,
+                   flow_back: np.ndarray | None = None, rigid_back: np.ndarray | None = None,
                    scale: float | None = None) -> np.ndarray:
     """Segment a flow field into motion regions.
 
@@ -117,7 +118,9 @@ def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None
     static point explains exceeds this many px and this fraction of the rotation-free flow.
     rigid: ``(H, W, 2)`` float32 rigid flow t -> t+1 (px) for ``rigid`` mode; rigid_px (px of a 1216
     px wide image, scaled like ``bridge``), rigid_ratio: ``rigid`` mode calls a pixel moving when
-    ``|flow - rigid| > max(rigid_px, rigid_ratio * |rigid|)``.
+    ``|flow - rigid| > max(rigid_px, rigid_ratio * |rigid|)``. flow_back, rigid_back: ``(H, W, 2)``
+    flow and rigid flow t -> t-1 (both or neither; ``rigid`` mode): a pixel whose rigid flow t -> t+1
+    leaves the image is tested against them instead (:mod:`.rigid`).
     """
     flow = _check(flow, mode, min_area, threshold)
     area = effective_min_area(flow.shape, min_area)
@@ -125,7 +128,13 @@ def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None
     kernels, bridge, block = scale_kernels(tuple(kernels), s), bridge * s, scale_block(block, s)
     if mode == "rigid":
         rigid = _check_rigid(rigid, flow.shape, rigid_px, rigid_ratio)
-        return segment_rigid(flow, rigid, area, px=rigid_px * s, ratio=rigid_ratio, bridge=bridge, block=block)
+        if (flow_back is None) != (rigid_back is None):
+            raise UserError("segment_motion: flow_back and rigid_back go together (the flows t -> t-1)")
+        if flow_back is not None:
+            flow_back = _check_rigid(flow_back, flow.shape, rigid_px, rigid_ratio)
+            rigid_back = _check_rigid(rigid_back, flow.shape, rigid_px, rigid_ratio)
+        return segment_rigid(flow, rigid, area, px=rigid_px * s, ratio=rigid_ratio, bridge=bridge, block=block,
+                             back=flow_back, rigid_back=rigid_back)
     if mode in ("residual", "hybrid"):
         moving = segment_residual(flow, area, K=K, kernels=kernels, threshold=residual_threshold,
                                   ratio=residual_ratio, bridge=bridge, block=block)

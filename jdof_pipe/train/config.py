@@ -60,6 +60,7 @@ class TrainConfig:
     dynamic_depth: bool
     refresh_mode: str | None
     refresh_flow: str
+    refresh_backward: bool
     depth_input: str
     mask_dynamic: bool
 

@@ -165,7 +165,7 @@ class _Run:
         flow, self.segment = refresh_masks(self.ctx.manifest, self.shards, self.handed_on.flow, self.cfg.models,
                                            epoch, self.work, self.env, self.ctx.registry,
                                            mode=self.cfg.refresh_mode, nets=self.handed_on,
-                                           flow=self.cfg.refresh_flow)
+                                           flow=self.cfg.refresh_flow, backward=self.cfg.refresh_backward)
         self.state.mask_key, self.state.refreshed_for = self.segment.key, epoch
         self.cached_flow = self.target.after_refresh(self.cached_flow, flow)
         if self.log is not None and self.log.tb is not None and self.probe:

@@ -7,7 +7,9 @@ params, ``min_area`` included; ``mode`` overrides the manifest's segment mode). 
 exports all three nets as a ``kind: train`` checkpoint instead and builds the flow entry with
 ``rigid: true``, so the segment stage compares the FlowNet's flow with the rigid flow of the
 current depth and pose; with ``flow="dis"`` that flow entry is DIS's (the manifest's flow-stage DIS
-settings) instead of the FlowNet's, and the exported nets give only the rigid flow. Under DDP every
+settings) instead of the FlowNet's, and the exported nets give only the rigid flow; ``backward=True``
+adds the flows t -> t-1 (flow param ``backward``), which the rigid test uses where the rigid flow
+t -> t+1 leaves the image. Under DDP every
 rank builds its share of the parts (``shard_index = rank``) and waits for the rest. The flow entry's
 key is a hash of the exported file's bytes, so a resumed run that refreshes from the same weights
 reuses the same entries. The stages run in the trainer's process, which keeps its torch threads
@@ -42,19 +44,23 @@ def export_path(work: Path, epoch: int, kind: str = "flownet") -> Path:
 
 def refresh_masks(manifest: Manifest, shards: Entry, flownet: nn.Module, config: ModelConfig, epoch: int,
                   work: Path, env: DistEnv, registry: Registry | None = None, *, mode: str | None = None,
-                  nets: JointNets | None = None, flow: str = "flownet") -> tuple[Entry, Entry]:
+                  nets: JointNets | None = None, flow: str = "flownet",
+                  backward: bool = False) -> tuple[Entry, Entry]:
     """Build (or reuse) the flow and segment entries of the current FlowNet; returns both.
 
     mode: the segment mode (None = the manifest's segment params as they are); ``"rigid"`` (given,
     or the manifest's) needs ``nets``, whose DepthNet and PoseNet are exported with ``flownet``
     (module docstring). flow: ``"flownet"`` (the current FlowNet's flow) or ``"dis"`` (DIS, rigid mode
-    only). RNG-neutral (the stage code it runs reseeds torch in deterministic mode)."""
+    only). backward: the flows t -> t-1 too (rigid mode only). RNG-neutral (the stage code it runs
+    reseeds torch in deterministic mode)."""
     if mode is not None and mode not in MODES:
         raise UserError(f"mask refresh: mode must be one of {', '.join(MODES)} (or unset), got {mode!r}")
     rigid = (mode or (manifest.stage_params.get("segment") or {}).get("mode")) == "rigid"
     if flow not in REFRESH_FLOWS or (flow == "dis" and not rigid):
         raise UserError(f"mask refresh: flow must be one of {', '.join(REFRESH_FLOWS)}, and dis needs mode rigid "
                         f"(DIS alone would remake the initial masks); got flow {flow!r} with mode {mode!r}")
+    if backward and not rigid:
+        raise UserError(f"mask refresh: backward flows need mode rigid, got mode {mode!r}")
     exported: dict[str, nn.Module] = {"flow": flownet}
     if rigid:
         if nets is None:
@@ -69,7 +75,8 @@ def refresh_masks(manifest: Manifest, shards: Entry, flownet: nn.Module, config:
             save_flownet(path, flownet, config, info=info)
     barrier(env)
     was_training = {name: net.training for name, net in exported.items()}
-    flow_params = {"source": "dis" if flow == "dis" else "checkpoint", "checkpoint": str(path), "rigid": rigid}
+    flow_params = {"source": "dis" if flow == "dis" else "checkpoint", "checkpoint": str(path), "rigid": rigid,
+                   **({"backward": True} if backward else {})}
     with preserved_rng():
         flows = build_entry(manifest, "flow", flow_params, {"shards": shards}, registry=registry,
                             shard_index=env.rank, num_shards=env.world_size)
