@@ -31,11 +31,12 @@ stages:
              dis_mean_normalization: false, dis_refine_alpha: 10.0}
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
   segment:
-    # the paper's edge method on the DIS flow: recall 0.72, precision 0.57 of the moving objects with
-    # >= 4 px own motion (summary.json quality; jdof-pipe results). mode contact gives 0.59 / 0.75
-    # (and 1 instead of 12 static regions on KITTI 0013's left side), but the trained depth on moving
-    # objects was worse on each of three seeds (docs/EXPERIMENTS.md)
-    params: {mode: paper, min_area: 3000}
+    # the cold start: the paper's edge method on the DIS flow, recall 0.72, precision 0.57 of the moving
+    # objects with >= 4 px own motion (summary.json quality; jdof-pipe results). mode contact gives
+    # 0.59 / 0.75 (and 1 instead of 12 static regions on KITTI 0013's left side), but the trained depth
+    # on moving objects was worse on each of three seeds (docs/EXPERIMENTS.md). rigid_px / rigid_ratio:
+    # the thresholds of train's rigid refresh (used, and keyed, in mode rigid only)
+    params: {mode: paper, min_area: 3000, rigid_px: 26.4, rigid_ratio: 0.7}
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
   flow-pretrain:
     # the FlowNet's cold start for train (flownet_init: pretrain): 300 steps regressing the DIS flow
@@ -51,17 +52,19 @@ stages:
     # between evaluations 50 steps apart) and a cosine lr. L_flow against the cached DIS flow
     # (flow_target initial) and the distilled FlowNet are the cold start; lambda 0.3 (L_flow is in pixels
     # of the 208x64 training size, ~6x smaller than at the paper's 1216x352): at the paper's 0.1 one
-    # training seed in three collapsed to a constant depth. No refresh: a rigid refresh on DIS
-    # (refresh_mode rigid, refresh_flow dis) at epoch 8 catches more movers (recall 0.76, precision
-    # 0.50) and moving-object depth got worse on each of three seeds, as it did with the exact masks
-    # (segment mode oracle): higher recall takes the movers out of the only loss that trains their
-    # depth here (dynamic_depth false). 16 epochs, not 12, since
+    # training seed in three collapsed to a constant depth. One mask refresh, before epoch 12: DIS
+    # against the rigid flow of the EMA DepthNet + PoseNet (refresh_mode rigid, refresh_flow dis), a
+    # pixel whose rigid flow leaves the image tested against t-1 (refresh_backward): recall 0.75,
+    # precision 0.71 for the 3 largest regions (seed 0), depth equal within the noise over three seeds.
+    # Earlier refreshes hurt: at epoch 8 the younger nets' masks (0.76 / 0.50) made moving-object depth
+    # worse on each of three seeds (docs/EXPERIMENTS.md). 16 epochs, not 12, since
     # the step became 1.4x faster: all and static AbsRel better on each of three seeds. flow_automask
     # 0.02: L_flow also leaves out what the warp explains worse than no warp (a car ahead moving with
     # the camera, which it otherwise drags towards infinite depth): moving-object AbsRel lower on each
     # of three seeds.
     params: {method: paper, models: demo, epochs: 16, max_steps_per_epoch: null, batch_size: 4, lr_depth: 0.001,
-             lr_pose: 0.001, lr_flow: 0.001, lr_schedule: cosine, ema_decay: 0.99, refresh_every: 0,
+             lr_pose: 0.001, lr_flow: 0.001, lr_schedule: cosine, ema_decay: 0.99, refresh_every: 12,
+             refresh_mode: rigid, refresh_flow: dis, refresh_backward: true,
              num_workers: 1, checkpoint_every: 0, max_regions: 3, flow_target: initial, flownet_init: pretrain,
              depth_hold_steps: 10, automask: true, flow_automask: 0.02, depth_input: full, dynamic_depth: false,
              smoothness_weight: 0.001, flow_weight: 0.3}
