@@ -22,7 +22,7 @@ small regions dropped, static components -> 0, moving ones 1..k by area).
 With the flows t -> t-1 as well (the ``flow`` stage's ``backward: true``), a pixel whose rigid flow
 t -> t+1 leaves the image is tested against t-1 instead: it has no match in frame t+1, so the
 flow's error there is no evidence of motion (the near road along the lower border of a forward
-drive, where DIS makes most of its static false positives), while it is still seen in t-1. Pixels
+drive, where DIS makes many of its static false positives), while it is still seen in t-1. Pixels
 that stay in view are tested forward only, as without the backward flows.
 """
 
