@@ -65,3 +65,29 @@ def test_flow_automask_keys_train_only_when_set(tmp_path: Path) -> None:
     assert "flow_automask" not in plain["train"].extra and on["train"].extra["flow_automask"] == 0.02
     assert on["train-baseline"].params["flow_automask"] is None
     assert on["train-baseline"].key == plain["train-baseline"].key
+
+
+def test_the_paper_methods_region_and_refresh_params_leave_the_baseline_alone(tmp_path: Path) -> None:
+    """monodepth2 has no regions: train's max_regions, dynamic_depth, depth_input and refresh params
+    change train's key, not the baseline's (which keeps its own defaults)."""
+    from stages.train import PARAMS as TRAIN_PARAMS
+    from stages.train_baseline import PAPER_ONLY
+
+    reg = Registry.from_entry_points()
+
+    def nodes(**train: object) -> dict:
+        folder = tmp_path / str(len(list(tmp_path.iterdir())))
+        folder.mkdir()
+        m = _manifest(folder, {"segment": {"params": {"mode": "paper"}},
+                               "train": {"params": {"method": "paper", "epochs": 3, **train}},
+                               "train-baseline": {}, "evaluate-depth": {}})
+        return resolve(load_manifest(m, reg, cache_root=tmp_path / "c"), reg)
+
+    paper = {"max_regions": 3, "dynamic_depth": True, "depth_input": "full", "refresh_every": 12,
+             "refresh_mode": "rigid", "refresh_flow": "dis", "refresh_backward": True}
+    assert sorted(paper) == sorted(PAPER_ONLY)
+    plain, changed = nodes(), nodes(**paper)
+    assert changed["train"].key != plain["train"].key
+    assert changed["train-baseline"].key == plain["train-baseline"].key
+    assert all(changed["train-baseline"].params[k] == TRAIN_PARAMS[k].default for k in paper)
+    assert nodes(epochs=4)["train-baseline"].key != plain["train-baseline"].key  # the budget is still inherited
