@@ -160,10 +160,13 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
 
             samples = list(samples)
             rigid = RigidFlow(_checkpoint_path(p, ctx.manifest), p["device"])
-            _save(w, part, True, False, rigid.flow_many(samples, p["batch_size"]))
             if p["backward"]:
-                _save(w, part, True, True, rigid.flow_many(samples, p["batch_size"], backward=True))
+                forward, back = rigid.flow_many_both(samples, p["batch_size"])
+                _save(w, part, True, True, back)
                 _save(w, part, False, True, {s["key"]: dis(s["cur"], s["prev"]) for s in samples})
+            else:
+                forward = rigid.flow_many(samples, p["batch_size"])
+            _save(w, part, True, False, forward)
         flows = {s["key"]: dis(s["cur"], s["next"]) for s in samples}
     else:
         from jdof_pipe.flow.checkpoint import CheckpointFlow
@@ -173,14 +176,12 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
         if p["rigid"]:
             from jdof_pipe.flow.rigid import RigidFlow, flow_and_rigid
 
-            samples = list(samples) if p["backward"] else samples
-            rigid = RigidFlow(path, p["device"])
-            flows, rigids = flow_and_rigid(samples, net, rigid, p["batch_size"])
-            _save(w, part, True, False, rigids)
+            out = flow_and_rigid(samples, net, RigidFlow(path, p["device"]), p["batch_size"], p["backward"])
+            flows = out["flow"]
+            _save(w, part, True, False, out["rigid"])
             if p["backward"]:
-                back = [{**s, "next": s["prev"]} for s in samples]
-                _save(w, part, True, True, rigid.flow_many(samples, p["batch_size"], backward=True))
-                _save(w, part, False, True, net.flow_many(back, p["batch_size"]))
+                _save(w, part, False, True, out["back"])
+                _save(w, part, True, True, out["rigid_back"])
         else:
             flows = net.flow_many(samples, p["batch_size"])
     _save(w, part, False, False, flows)

@@ -82,7 +82,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     from jdof_pipe.errors import UserError
     from jdof_pipe.npzio import save_npz
     from jdof_pipe.segmentation import region_stats, segment_motion
-    from jdof_pipe.flow.layout import has_backward, load_flows
+    from jdof_pipe.flow.layout import load_flows
     from jdof_pipe.segmentation.layout import labels_file, quality_file, regions_file
     from jdof_pipe.segmentation.oracle import oracle_labels
     from jdof_pipe.segmentation.quality import add_counts, empty_counts, frame_counts
@@ -96,10 +96,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     samples, size = part_intrinsics(shards, part), stored_size(shards)
     world, no_gt = world_of(shards)
     flows = load_flows(flow_entry, part)
-    rigids = load_rigid_flows(flow_entry, part, flows) if p["mode"] == "rigid" else {}
-    backs = ({}, {})  # the flows t -> t-1, where the flow entry has them (flow params backward: true)
-    if p["mode"] == "rigid" and has_backward(flow_entry):
-        backs = tuple(load_rigid_flows(flow_entry, part, flows, backward=True, rigid=r) for r in (False, True))
+    rigid_inputs = load_rigid_flows(flow_entry, part, flows) if p["mode"] == "rigid" else ({}, {}, {})
     labels, labels_t1, rows = {}, {}, []
     counts, without_gt = empty_counts(), 0
     for key in sorted(flows):
@@ -115,7 +112,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
                                 f"has none ({no_gt or 'not a frame of the world'})")
             lab = oracle_labels(gt.obj, gt.motion)
         else:
-            rigid, back, rigid_back = (a[key].astype(np.float32) if key in a else None for a in (rigids, *backs))
+            rigid, back, rigid_back = (a[key].astype(np.float32) if key in a else None for a in rigid_inputs)
             lab = segment_motion(flow, mode=p["mode"], min_area=p["min_area"], threshold=p["threshold"],
                                  K=intrinsics_at(K, size, flow.shape), rigid=rigid, rigid_px=p["rigid_px"],
                                  rigid_ratio=p["rigid_ratio"], flow_back=back, rigid_back=rigid_back).astype(np.uint8)

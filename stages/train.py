@@ -26,11 +26,11 @@ from __future__ import annotations
 from typing import Any, Mapping
 
 from jdof_pipe.errors import UserError
-from jdof_pipe.flow import REFRESH_FLOWS
 from jdof_pipe.segmentation.segment import MODES
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
 from jdof_pipe.train.init_weights import FLOWNET_INITS
+from jdof_pipe.train.refresh_plan import REFRESH_FLOWS, refresh_is_rigid
 
 PARAMS = {
     "method": Param("paper", str, "paper (per-region masks, bilateral L_ph, L_flow) or the monodepth2 "
@@ -147,7 +147,7 @@ def _validate(params: Mapping[str, Any], manifest: Manifest) -> None:
     if params["flownet_init"] == "pretrain" and params["init_checkpoint"]:
         raise UserError(f"{manifest.where('stages', 'train', 'params')}: flownet_init: pretrain and "
                         "init_checkpoint both set the FlowNet's weights; keep one")
-    rigid = (params["refresh_mode"] or (manifest.stage_params.get("segment") or {}).get("mode")) == "rigid"
+    rigid = refresh_is_rigid(params["refresh_mode"], manifest)
     if params["refresh_flow"] == "dis" and not rigid:
         raise UserError(f"{manifest.where('stages', 'train', 'params', 'refresh_flow')}: refresh_flow: dis needs "
                         "refresh_mode: rigid (DIS alone would remake the initial masks)")

@@ -92,13 +92,19 @@ def test_default_refresh_still_exports_the_flownet_only(world) -> None:
     assert not any(flow.path.glob("rigid/*.npz")) and segment.meta()["params"]["mode"] == "paper"
 
 
-def test_rigid_refresh_on_dis_segments_dis_flow_against_the_nets_rigid_flow(world) -> None:
+def dis_refresh(world, seed: int, epoch: int, **kw: object):
+    """A rigid refresh on DIS at ``epoch`` with fresh nets of torch seed ``seed``: (flow, segment)."""
     folder, m, shards = world
     config = ModelConfig.from_dict(TINY)
-    torch.manual_seed(1)
+    torch.manual_seed(seed)
     nets = JointNets(config)
-    flow, segment = refresh_masks(m, shards, nets.flow, config, 3, folder / "work", ENV, REG, mode="rigid", nets=nets,
-                                  flow="dis")
+    return refresh_masks(m, shards, nets.flow, config, epoch, folder / "work", ENV, REG, mode="rigid", nets=nets,
+                         flow="dis", **kw)
+
+
+def test_rigid_refresh_on_dis_segments_dis_flow_against_the_nets_rigid_flow(world) -> None:
+    folder, m, shards = world
+    flow, segment = dis_refresh(world, 1, 3)
     dis = resolve(m, REG, ["flow"])["flow"].entry
     run(m, REG, ["flow"], workers=1, echo=quiet)  # the manifest's own DIS flow entry, built independently
     assert flow.meta()["params"]["source"] == "dis" and flow.key != dis.key
@@ -115,11 +121,7 @@ def test_rigid_refresh_on_dis_segments_dis_flow_against_the_nets_rigid_flow(worl
 
 def test_a_backward_refresh_adds_the_flows_to_t_minus_1_and_the_masks_use_them(world) -> None:
     folder, m, shards = world
-    config = ModelConfig.from_dict(TINY)
-    torch.manual_seed(2)
-    nets = JointNets(config)
-    flow, segment = refresh_masks(m, shards, nets.flow, config, 5, folder / "work", ENV, REG, mode="rigid", nets=nets,
-                                  flow="dis", backward=True)
+    flow, segment = dis_refresh(world, 2, 5, backward=True)
     assert flow.meta()["params"]["backward"] is True and segment.meta()["inputs"]["flow"]["key"] == flow.key
     dis = DisFlow.from_params(m.stage_params.get("flow") or {})
     rigid = RigidFlow(export_path(folder / "work", 5, "train"), "cpu")
@@ -128,19 +130,23 @@ def test_a_backward_refresh_adds_the_flows_to_t_minus_1_and_the_masks_use_them(w
         frames = list(iter_part_frames(shards, part))
         back, rigid_back, fwd, rig = (load_npz(flow.file(f"{n}/{part}.npz"))
                                       for n in ("back", "rigid_back", "flow", "rigid"))
-        by_hand = rigid.flow_many(frames, backward=True)
+        forward, by_hand = rigid.flow_many_both(frames)
+        alone = rigid.flow_many(frames)  # the forward half of one DepthNet pass is the forward-only flow
         labels = load_npz(segment.file(f"labels/{part}.npz"))
         for s in frames:
             k = s["key"]
             np.testing.assert_array_equal(back[k], dis(s["cur"], s["prev"]).astype(np.float16))
             assert np.abs(back[k].astype(np.float32) - fwd[k].astype(np.float32)).max() > 0.5  # t-1, not t+1
             np.testing.assert_allclose(rigid_back[k].astype(np.float32), by_hand[k], rtol=1e-3, atol=1e-3)
+            np.testing.assert_allclose(rig[k].astype(np.float32), forward[k], rtol=1e-3, atol=1e-3)
+            np.testing.assert_array_equal(forward[k], alone[k])
             f32 = [a[k].astype(np.float32) for a in (fwd, rig, back, rigid_back)]
             np.testing.assert_array_equal(labels[k], segment_motion(
                 f32[0], mode="rigid", min_area=params["min_area"], rigid=f32[1], rigid_px=params["rigid_px"],
                 rigid_ratio=params["rigid_ratio"], flow_back=f32[2], rigid_back=f32[3]))
+    config = ModelConfig.from_dict(TINY)
     with pytest.raises(UserError, match="backward flows need mode rigid"):
-        refresh_masks(m, shards, nets.flow, config, 1, folder / "work", ENV, REG, backward=True)
+        refresh_masks(m, shards, JointNets(config).flow, config, 1, folder / "work", ENV, REG, backward=True)
 
 
 def test_a_bad_mode_is_a_user_error(world) -> None:

@@ -33,10 +33,9 @@ def load_flows(flow: Entry, part: str, rigid: bool = False, backward: bool = Fal
 
 
 def has_backward(flow: Entry) -> bool:
-    """Whether the entry holds backward flows (flow params ``backward: true``): every part's
-    ``back`` and ``rigid_back`` files."""
-    return bool(flow.parts()) and all(flow.file(flow_file(p, r, True)).is_file() for p in flow.parts()
-                                      for r in (False, True))
+    """Whether the entry holds the flows t -> t-1 (``back/``, ``rigid_back/``): its params say
+    ``backward: true`` (entries older than the param have none)."""
+    return bool(((flow.meta() or {}).get("params") or {}).get("backward"))
 
 
 def flow_files(flow: Entry) -> list:

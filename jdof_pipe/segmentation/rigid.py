@@ -76,25 +76,34 @@ def segment_rigid(flow: np.ndarray, rigid: np.ndarray, min_area: float, px: floa
     return moving_labels(moving, min_area, bridge, block, (h, w))
 
 
-def load_rigid_flows(flow_entry: "Entry", part: str, keys: Iterable[str], backward: bool = False,
-                     rigid: bool = True) -> dict[str, np.ndarray]:
-    """``{key: (H, W, 2) float16}``: a flow entry's rigid flows of one part (``rigid/<part>.npz``,
-    written by the flow stage with ``rigid: true``; ``backward``: ``rigid_back/``, or with ``rigid=False``
-    the flows t -> t-1 ``back/``), one for each of ``keys``; a UserError when the entry has none or
-    lacks a key."""
+def load_rigid_flows(flow_entry: "Entry", part: str,
+                     keys: Iterable[str]) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """What rigid mode reads of one part of a flow entry, each ``{key: (H, W, 2) float16}`` for every
+    one of ``keys``: ``(rigid, back, rigid_back)``, the rigid flow t -> t+1 (``rigid/``, flow params
+    ``rigid: true``) and, where the entry has them (``backward: true``), the flow and the rigid flow
+    t -> t-1 (``back/``, ``rigid_back/``; ``{}`` otherwise). A UserError when a file or a key is missing."""
+    from jdof_pipe.flow.layout import has_backward
+
+    keys = list(keys)
+    rigid = _load(flow_entry, part, keys, rigid=True, backward=False)
+    if not has_backward(flow_entry):
+        return rigid, {}, {}
+    return rigid, _load(flow_entry, part, keys, rigid=False, backward=True), _load(flow_entry, part, keys,
+                                                                                   rigid=True, backward=True)
+
+
+def _load(flow_entry: "Entry", part: str, keys: list[str], rigid: bool, backward: bool) -> dict[str, np.ndarray]:
     from jdof_pipe.errors import UserError
-    from jdof_pipe.flow.layout import flow_file
-    from jdof_pipe.npzio import load_npz
+    from jdof_pipe.flow.layout import flow_file, load_flows
 
     name = flow_file(part, rigid=rigid, backward=backward)
-    path = flow_entry.file(name)
-    if not path.is_file():
+    if not flow_entry.file(name).is_file():
         what = ("rigid flows" if rigid else "flows") + (" t -> t-1" if backward else "")
         raise UserError(f"{flow_entry.path}: segment mode rigid needs the flow entry's {what} ({name}): build it "
                         "with flow params rigid: true (backward: true for the flows t -> t-1) and a kind: train "
                         "checkpoint")
-    rigids = load_npz(path)
-    missing = sorted(set(keys) - set(rigids))
+    arrays = load_flows(flow_entry, part, rigid=rigid, backward=backward)
+    missing = sorted(set(keys) - set(arrays))
     if missing:
-        raise UserError(f"{path}: no rigid flow for sample {missing[0]!r}")
-    return rigids
+        raise UserError(f"{flow_entry.file(name)}: no {'rigid ' if rigid else ''}flow for sample {missing[0]!r}")
+    return arrays

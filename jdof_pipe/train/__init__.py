@@ -3,5 +3,5 @@ optimisers, DDP, periodic mask refresh through ordinary cache entries, and exact
 
 ``jdof_pipe.train.loop.train(ctx, writer)`` is what the ``train`` stage runs; the other modules
 hold one concept each (config, optim, batch, nets, step, baseline, ddp, rng, state, checkpointing,
-reader, refresh, epoch, metrics_log, plots, outputs, evaluate, malloc).
+reader, refresh, refresh_plan, epoch, metrics_log, plots, outputs, evaluate, malloc).
 """

@@ -27,12 +27,12 @@ from jdof_pipe.cache.lineage import upstream_entry
 from jdof_pipe.checkpoint import save_flownet, save_nets
 from jdof_pipe.derive import build_entry
 from jdof_pipe.errors import UserError
-from jdof_pipe.flow import REFRESH_FLOWS
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.models import JointNets, ModelConfig
 from jdof_pipe.registry import Registry
 from jdof_pipe.segmentation.segment import MODES
 from jdof_pipe.train.ddp import DistEnv, barrier
+from jdof_pipe.train.refresh_plan import REFRESH_FLOWS, refresh_is_rigid
 from jdof_pipe.train.rng import preserved_rng
 
 
@@ -55,7 +55,7 @@ def refresh_masks(manifest: Manifest, shards: Entry, flownet: nn.Module, config:
     reseeds torch in deterministic mode)."""
     if mode is not None and mode not in MODES:
         raise UserError(f"mask refresh: mode must be one of {', '.join(MODES)} (or unset), got {mode!r}")
-    rigid = (mode or (manifest.stage_params.get("segment") or {}).get("mode")) == "rigid"
+    rigid = refresh_is_rigid(mode, manifest)
     if flow not in REFRESH_FLOWS or (flow == "dis" and not rigid):
         raise UserError(f"mask refresh: flow must be one of {', '.join(REFRESH_FLOWS)}, and dis needs mode rigid "
                         f"(DIS alone would remake the initial masks); got flow {flow!r} with mode {mode!r}")
