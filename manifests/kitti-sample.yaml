@@ -12,6 +12,6 @@ stages:
   shard:
     params: {dataset: kitti, split: sample, width: 1216, height: 352, samples_per_shard: 8}
   flow:
-    params: {source: dis, dis_preset: medium}
+    params: {source: dis, dis_preset: medium, backward: true}   # the flow t -> t-1 too, for contact mode
   segment:
-    params: {mode: paper, min_area: 3000}
+    params: {mode: contact, min_area: 3000}   # paper regions off the ground; a sink must sink in t-1 too

@@ -33,9 +33,10 @@ stages:
   segment:
     # the cold start: the paper's edge method on the DIS flow, recall 0.72, precision 0.57 of the moving
     # objects with >= 4 px own motion (summary.json quality; jdof-pipe results). mode contact gives
-    # 0.59 / 0.75 (and 1 instead of 12 static regions on KITTI 0013's left side), but the trained depth
-    # on moving objects was worse on each of three seeds (docs/EXPERIMENTS.md). rigid_px / rigid_ratio:
-    # the thresholds of train's rigid refresh (used, and keyed, in mode rigid only)
+    # 0.59 / 0.75, and with flow params backward: true 0.53 / 0.77 and no static region on KITTI
+    # 0013's left side instead of 12, but the trained depth on moving objects was worse on each of three
+    # seeds both times (docs/EXPERIMENTS.md). rigid_px / rigid_ratio: the thresholds of train's rigid
+    # refresh (used, and keyed, in mode rigid only; they key the train entry through its refresh)
     params: {mode: paper, min_area: 3000, rigid_px: 26.4, rigid_ratio: 0.7}
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
   flow-pretrain:
@@ -54,8 +55,8 @@ stages:
     # of the 208x64 training size, ~6x smaller than at the paper's 1216x352): at the paper's 0.1 one
     # training seed in three collapsed to a constant depth. One mask refresh, before epoch 12: DIS
     # against the rigid flow of the EMA DepthNet + PoseNet (refresh_mode rigid, refresh_flow dis), a
-    # pixel whose rigid flow leaves the image tested against t-1 (refresh_backward): recall 0.75,
-    # precision 0.71 for the 3 largest regions (seed 0), depth equal within the noise over three seeds.
+    # pixel whose rigid flow or flow leaves the image tested against t-1 (refresh_backward): recall 0.73,
+    # precision 0.73 for the 3 largest regions (seed 0), depth equal within the noise over three seeds.
     # Earlier refreshes hurt: at epoch 8 the younger nets' masks (0.76 / 0.50) made moving-object depth
     # worse on each of three seeds (docs/EXPERIMENTS.md). 16 epochs, not 12, since
     # the step became 1.4x faster: all and static AbsRel better on each of three seeds. flow_automask

@@ -10,7 +10,8 @@ Params:    ``mode`` (``paper``: the paper's edge-based segmentation; ``residual`
            (:mod:`jdof_pipe.segmentation.contact`); ``rigid``: where the flow disagrees with the flow entry's ``rigid`` arrays, the rigid
            flow of a checkpoint's depth and pose, :mod:`jdof_pipe.segmentation.rigid` (where the flow
            entry also has the flows t -> t-1, flow params ``backward: true``, a pixel whose rigid
-           flow leaves the image is tested against t-1); ``oracle``:
+           flow or flow leaves the image is tested against t-1; in ``contact`` mode a point beyond the ground
+           stays moving only where the flow t -> t-1 agrees); ``oracle``:
            the synthetic world's exact masks, no flow read, :mod:`jdof_pipe.segmentation.oracle`),
            ``min_area`` (px at 352x1216, scaled with the image area), ``threshold``, and for
            ``rigid`` mode ``rigid_px`` and ``rigid_ratio`` (keyed only in that mode).
@@ -59,7 +60,11 @@ PARAMS = {
 
 
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
-    return {k: params[k] for k in RIGID_PARAMS} if params["mode"] == "rigid" else {}
+    # contact and rigid mode changed what they make of the flows t -> t-1 (a flow entry with backward:
+    # true): the same inputs may now give other labels, so their entries got new keys
+    if params["mode"] == "contact":
+        return {"contact_version": 2}
+    return {**{k: params[k] for k in RIGID_PARAMS}, "rigid_version": 2} if params["mode"] == "rigid" else {}
 
 
 def _params_hash(params: dict) -> str:
@@ -86,7 +91,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     from jdof_pipe.segmentation.layout import labels_file, quality_file, regions_file
     from jdof_pipe.segmentation.oracle import oracle_labels
     from jdof_pipe.segmentation.quality import add_counts, empty_counts, frame_counts
-    from jdof_pipe.segmentation.rigid import load_rigid_flows
+    from jdof_pipe.segmentation.rigid import load_back_flows, load_rigid_flows
     from jdof_pipe.segmentation.sample_gt import world_of
     from jdof_pipe.segmentation.warp_labels import warp_labels
 
@@ -96,7 +101,10 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     samples, size = part_intrinsics(shards, part), stored_size(shards)
     world, no_gt = world_of(shards)
     flows = load_flows(flow_entry, part)
-    rigid_inputs = load_rigid_flows(flow_entry, part, flows) if p["mode"] == "rigid" else ({}, {}, {})
+    if p["mode"] == "rigid":
+        rigid_inputs = load_rigid_flows(flow_entry, part, flows)
+    else:  # contact mode uses the flows t -> t-1 where the entry has them
+        rigid_inputs = ({}, load_back_flows(flow_entry, part, flows) if p["mode"] == "contact" else {}, {})
     labels, labels_t1, rows = {}, {}, []
     counts, without_gt = empty_counts(), 0
     for key in sorted(flows):

@@ -103,7 +103,7 @@ PARAMS = {
                           choices=REFRESH_FLOWS, keyed=False),
     # keyed through _key_extra, and only when set
     "refresh_backward": Param(False, bool, "refresh_mode rigid: also the flows t -> t-1 (flow param backward), so "
-                              "a pixel whose rigid flow t -> t+1 leaves the image is tested against frame t-1",
+                              "a pixel whose rigid flow or flow t -> t+1 leaves the image is tested against frame t-1",
                               keyed=False),
     "refresh_every": Param(10, int, "refresh the masks from the current FlowNet every N epochs (0 = never)",
                            minimum=0),
@@ -163,12 +163,29 @@ def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
         extra["refresh_flow"] = params["refresh_flow"]
     if params.get("refresh_backward"):
         extra["refresh_backward"] = True
+    extra.update(_refresh_extra(params, manifest))
     if not params.get("init_checkpoint"):
         return extra
     from jdof_pipe.cache.keys import sha256_file
     from jdof_pipe.train.init_weights import init_path
 
     return {**extra, "init_checkpoint_sha256": sha256_file(init_path(params["init_checkpoint"], manifest))}
+
+
+def _refresh_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
+    """How the stages key the mask refresh's segment entries (the manifest's segment params with
+    ``refresh_mode`` on top): a new segment-stage version or rule, or a changed segment param, then
+    retrains (the refresh's masks are part of the training). Empty for a run that never refreshes."""
+    uses_masks = params.get("method", "paper") == "paper" or params.get("mask_dynamic")
+    if not (uses_masks and params.get("refresh_every")):
+        return {}
+    from jdof_pipe.cache.keys import cache_key
+    from jdof_pipe.resolve import key_extra, resolve_params
+    from stages.segment import STAGE as SEGMENT
+
+    seg = {**resolve_params(SEGMENT, manifest), **({"mode": params["refresh_mode"]} if params.get("refresh_mode") else {})}
+    return {"refresh_segment": cache_key(SEGMENT.name, SEGMENT.version, SEGMENT.keyed_params(seg), {},
+                                         key_extra(SEGMENT, seg, manifest))}
 
 
 def _run_part(ctx: Context, part: str, writer: PartWriter) -> None:

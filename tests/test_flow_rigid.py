@@ -73,7 +73,7 @@ def site(tmp_path_factory: pytest.TempPathFactory):
     folder = tmp_path_factory.mktemp("flowrigid")
     (folder / "m.yaml").write_text(yaml.safe_dump({"cache_root": "cache"}))
     manifest = load_manifest(folder / "m.yaml", REG)
-    shards = shard_entry(manifest.cache_root, KS, (W, H))
+    shards = shard_entry(manifest.cache_root, KS, (W, H), textured=True)
     save_nets(folder / "train.pt", {n: getattr(constant_nets(), n) for n in ("depth", "pose", "flow")}, CONFIG)
     return folder, manifest, shards
 
@@ -154,5 +154,25 @@ def test_backward_adds_both_flows_to_frame_t_minus_1(site) -> None:
     for key, back in load_npz(dis.file(f"back/{PART}.npz")).items():
         np.testing.assert_array_equal(back, DisFlow()(frames[key]["cur"], frames[key]["prev"]).astype(np.float16))
     np.testing.assert_array_equal(load_npz(dis.file(f"rigid_back/{PART}.npz"))["a"], rigid_back["a"])
-    with pytest.raises(UserError, match="backward: true needs rigid: true"):
-        derived_node(manifest, REG, "flow", {"source": "dis", "backward": True}, {"shards": shards})
+
+
+def test_backward_without_rigid_adds_the_flow_to_frame_t_minus_1_only(site) -> None:
+    """DIS: back/ is DIS on (t, t-1), no rigid arrays, the forward flow unchanged; a FlowNet checkpoint:
+    its flow of (t, t-1); keyed only when set."""
+    folder, manifest, shards = site
+    plain = build_entry(manifest, "flow", {"source": "dis"}, {"shards": shards}, registry=REG)
+    back = build_entry(manifest, "flow", {"source": "dis", "backward": True}, {"shards": shards}, registry=REG)
+    assert back.key != plain.key and back.meta()["extra"] == {"backward": True}
+    assert "backward" not in plain.meta()["extra"]
+    assert not back.file(f"rigid_back/{PART}.npz").exists() and not back.file(f"rigid/{PART}.npz").exists()
+    frames = {s["key"]: s for s in iter_part_frames(shards, PART)}
+    np.testing.assert_array_equal(load_npz(back.file(f"flow/{PART}.npz"))["a"], load_npz(plain.file(f"flow/{PART}.npz"))["a"])
+    for key, flow in load_npz(back.file(f"back/{PART}.npz")).items():
+        np.testing.assert_array_equal(flow, DisFlow()(frames[key]["cur"], frames[key]["prev"]).astype(np.float16))
+        assert np.abs(flow.astype(np.float32) - DisFlow()(frames[key]["cur"], frames[key]["next"])).max() > 0.1
+    path = folder / "train.pt"  # its FlowNet gives the flow
+    net = build_entry(manifest, "flow", {"source": "checkpoint", "checkpoint": str(path), "backward": True,
+                                         "device": "cpu"}, {"shards": shards}, registry=REG)
+    for key, flow in load_npz(net.file(f"back/{PART}.npz")).items():
+        np.testing.assert_allclose(flow.astype(np.float32), np.broadcast_to(FLOWNET_OUT, (H, W, 2)), atol=1e-3)
+    assert sorted(load_npz(net.file(f"back/{PART}.npz"))) == ["a", "b"]

@@ -143,3 +143,17 @@ def test_rigid_mode_on_a_flow_entry_without_rigid_flows_says_so(entries) -> None
     with pytest.raises(UserError, match="segment mode rigid needs the flow entry's rigid flows") as err:
         run_segment(folder, flow_e, mode="rigid", min_area=3000)
     assert "\n" not in str(err.value) and "rigid: true" in str(err.value)
+
+
+def test_only_contact_and_rigid_mode_add_to_the_key() -> None:
+    """Paper-mode entries keep their keys; contact and rigid entries got new ones when those modes
+    changed what they make of the flows t -> t-1 (the same flow entry may now give other labels);
+    rigid mode keys its thresholds."""
+    from stages.segment import PARAMS, _key_extra
+
+    base = {k: p.default for k, p in PARAMS.items()}
+    assert _key_extra({**base, "mode": "paper"}, None) == {}
+    assert _key_extra({**base, "mode": "residual"}, None) == {}
+    assert _key_extra({**base, "mode": "contact"}, None) == {"contact_version": 2}
+    assert _key_extra({**base, "mode": "rigid", "rigid_px": 26.4}, None) == {
+        "rigid_px": 26.4, "rigid_ratio": base["rigid_ratio"], "rigid_version": 2}

@@ -5,11 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from jdof_pipe.errors import UserError
 from jdof_pipe.segmentation import segment_motion
 from jdof_pipe.segmentation.contact import apparent_height, contact_filter
 from jdof_pipe.segmentation.egomotion import fit_egomotion
 from jdof_pipe.segmentation.segment import effective_min_area
-from tests.scenes import Box, Scene, assert_valid_labels, make_scene
+from tests.scenes import OVERTAKING, Box, Scene, assert_valid_labels, make_scene
 
 CAM_H = 1.65
 ONCOMING = Box(-3.5, -1.5, 0.15, CAM_H, 14.0, move=(0.0, 0.0, -1.0))   # closes at our speed: k = 2
@@ -88,3 +89,30 @@ def test_contact_without_translation_returns_the_paper_regions() -> None:
     paper = segment_motion(s.flow, mode="paper", K=s.K)
     assert paper.max() >= 1
     np.testing.assert_array_equal(segment_motion(s.flow, mode="contact", K=s.K), paper)
+
+
+def test_with_the_flow_to_t_minus_1_a_point_beyond_the_ground_must_be_one_there_too() -> None:
+    """Where a static point leaves the view, DIS has nothing to match in t+1 and its flow may point
+    towards the focus of expansion: beyond the ground, like a car ahead at our speed. In t-1 the
+    static point reads as static, and a car that overtakes us still as beyond the ground."""
+    fwd = make_scene(h=128, w=416, boxes=(OVERTAKING,), cam_h=CAM_H)
+    o = OVERTAKING
+    back = make_scene(h=128, w=416, boxes=(Box(o.x0, o.x1, o.y0, o.y1, o.z, move=tuple(-m for m in o.move)),),
+                      forward=-1.0, cam_h=CAM_H).flow                # t -> t-1: the camera and the car go back
+    (car,) = fwd.masks
+    flow = fwd.flow.copy()
+    facade = np.zeros(car.shape, bool)
+    facade[72:100, 5:50] = True                                      # the left facade, below the horizon
+    assert not (facade & car).any()
+    flow[facade] *= -0.3                                             # towards the focus of expansion
+    alone = segment_motion(flow, mode="contact", K=fwd.K)
+    assert ((alone > 0) & facade).sum() > 0.9 * facade.sum()         # forward only: "moving"
+    assert ((alone > 0) & car).sum() > 0.9 * car.sum()
+    labels = segment_motion(flow, mode="contact", K=fwd.K, flow_back=back)
+    assert_valid_labels(labels, flow.shape[:2])
+    assert ((labels > 0) & facade).sum() == 0                        # t-1 sees it static
+    assert ((labels > 0) & car).sum() > 0.9 * car.sum()            # towards the focus of expansion in t-1 too
+    with pytest.raises(UserError, match="flow_back must be an array of the flow's shape"):
+        segment_motion(flow, mode="contact", K=fwd.K, flow_back=back[:-1])
+    with pytest.raises(UserError, match="flow_back alone for mode 'contact'"):
+        segment_motion(flow, mode="paper", flow_back=back)

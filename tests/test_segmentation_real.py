@@ -61,28 +61,42 @@ def test_overtaking_car_is_a_dynamic_region(dis_flow: np.ndarray, mode: str) -> 
         assert labels.max() <= 3
 
 
-def test_contact_mode_on_drive_0013_keeps_the_car_and_drops_the_left_near_field(
-        real_data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    # issue 18's KITTI check through the real stages: manifests/kitti-sample.yaml (frames 1-3 at
-    # 1216x352, DIS medium, K from the shard) with the segment stage in contact mode
+def _kitti_sample_labels(folder: Path, backward: bool) -> tuple[dict[str, np.ndarray], dict]:
+    """manifests/kitti-sample.yaml through the real stages (frames 1-3 at 1216x352, DIS medium, K from
+    the shard), its flow params' ``backward`` set as given, the cache beside ``folder`` (the shard
+    entry is shared): the segment entry's labels and summary."""
     root = Path(__file__).resolve().parents[1] / "manifests"
     body = yaml.safe_load((root / "kitti-sample.yaml").read_text())
     body["splits"] = {k: str(root / v) for k, v in body["splits"].items()}
-    body["stages"]["segment"]["params"]["mode"] = "contact"
-    body["cache_root"] = str(tmp_path / "cache")
-    (tmp_path / "m.yaml").write_text(yaml.safe_dump(body))
-    monkeypatch.setenv("JDOF_REAL_DATA", str(real_data))
+    body["stages"]["flow"]["params"]["backward"] = backward
+    body["cache_root"] = str(folder.parent / "cache")
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "m.yaml").write_text(yaml.safe_dump(body))
     reg = Registry.from_entry_points()
-    man = load_manifest(tmp_path / "m.yaml", reg)
+    man = load_manifest(folder / "m.yaml", reg)
     run(man, reg, ["segment"], workers=1, echo=lambda _: None)
     entry = resolve(man, reg)["segment"].entry
     labels = {k: v for f in sorted(entry.path.glob("labels/*.npz")) for k, v in load_npz(f).items()}
-    assert len(labels) == 3 and json.loads(entry.file("summary.json").read_text())["mode"] == "contact"
-    left = 0
+    return labels, json.loads(entry.file("summary.json").read_text())
+
+
+def _left_regions(lab: np.ndarray) -> int:
+    return sum(np.nonzero(lab == r)[1].mean() < 608 for r in range(1, int(lab.max()) + 1))
+
+
+def test_kitti_sample_keeps_the_car_and_drops_the_left_near_field(
+        real_data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # issue 18's KITTI check on the shipped manifest: contact mode with the flow t -> t-1 (the demo's
+    # cold start stays paper mode, 12 of 21 regions on the left here: docs/EXPERIMENTS.md, session 16)
+    monkeypatch.setenv("JDOF_REAL_DATA", str(real_data))
+    labels, summary = _kitti_sample_labels(tmp_path / "back", backward=True)
+    assert len(labels) == 3 and summary["mode"] == "contact"
     for key, lab in sorted(labels.items()):
-        body_px = lab[CAR_BODY]
-        assert (body_px > 0).mean() > 0.9, key                       # the overtaking car, every frame
-        left += sum(np.nonzero(lab == r)[1].mean() < 608 for r in range(1, int(lab.max()) + 1))
-    # paper mode: 12 of 21 regions on the left half; contact: 1 (the tree at the left border in
-    # frame 3, whose DIS flow points towards the focus of expansion; docs/EXPERIMENTS.md)
-    assert left <= 1
+        assert (lab[CAR_BODY] > 0).mean() > 0.9, key                 # the overtaking car, every frame
+        assert _left_regions(lab) == 0, key                          # none on the static left half
+    # forward only (paper mode: 12 of 21 regions on the left half): the tree at the left border of
+    # frame 3 leaves the view, DIS's flow to t+1 points towards the focus of expansion there and
+    # reads as a point beyond the ground; t-1 still sees it, static (docs/EXPERIMENTS.md)
+    forward, _ = _kitti_sample_labels(tmp_path / "fwd", backward=False)
+    assert [_left_regions(forward[k]) for k in sorted(forward)] == [0, 0, 1]
+    assert all((forward[k][CAR_BODY] > 0).mean() > 0.9 for k in forward)

@@ -135,8 +135,27 @@ def test_with_the_flows_to_t_minus_1_a_pixel_that_leaves_the_view_is_tested_back
         segment_motion(flow, mode="rigid", rigid=rigid, flow_back=back)
 
 
+def test_a_pixel_whose_flow_leaves_the_view_is_tested_backwards_too() -> None:
+    """Where the flow itself leaves the image and the rigid flow does not (a depth predicted too far
+    keeps the near road in view), the pixel is tested against t-1 as well; the rigid flow here is
+    60 % of the true one near the bottom, the rigid flow to t-1 exact."""
+    true, box = scene()
+    rigid_back, _ = scene(forward=-1.0)
+    rows = np.mgrid[0:H, 0:W][0]
+    near = rows > H - 24                                             # the near road
+    rigid = np.where(near[..., None], np.float32(0.6) * true, true).astype(np.float32)
+    exits = leaves_view(true) & ~leaves_view(rigid)
+    assert exits.sum() > 1000 and not (exits & box).any()
+    forward_only = segment_motion(true, mode="rigid", rigid=rigid)
+    assert (forward_only[exits] > 0).mean() > 0.9                     # 0.4 of the flow off: "moving"
+    labels = segment_motion(true, mode="rigid", rigid=rigid, flow_back=rigid_back, rigid_back=rigid_back)
+    assert (labels[exits & ~ring(exits)] == 0).all()                  # t-1 agrees: static
+    inside = near & ~leaves_view(true)                               # in view both ways: forward only
+    assert (labels[inside & ~ring(inside)] > 0).mean() > 0.9
+
+
 def test_in_view_by_hand_on_a_block_grid() -> None:
-    from jdof_pipe.segmentation.rigid import in_view
+    from jdof_pipe.flow.validity import in_view
 
     # 2x2 blocks of a 4x6 image: block centres at x 0.5, 2.5, 4.5 and y 0.5, 2.5; the last column is x 5
     grid = np.zeros((2, 3, 2), np.float32)

@@ -91,3 +91,26 @@ def test_the_paper_methods_region_and_refresh_params_leave_the_baseline_alone(tm
     assert changed["train-baseline"].key == plain["train-baseline"].key
     assert all(changed["train-baseline"].params[k] == TRAIN_PARAMS[k].default for k in paper)
     assert nodes(epochs=4)["train-baseline"].key != plain["train-baseline"].key  # the budget is still inherited
+
+
+def test_the_refresh_segment_params_key_the_training(tmp_path: Path) -> None:
+    """A refresh's masks are part of the training: the segment params a rigid refresh uses (rigid_px)
+    change train's key, not the cold-start masks' (paper mode does not key them) nor the baseline's;
+    without a refresh they change nothing."""
+    reg = Registry.from_entry_points()
+
+    def nodes(segment: dict, **train: object) -> dict:
+        folder = tmp_path / str(len(list(tmp_path.iterdir())))
+        folder.mkdir()
+        m = _manifest(folder, {"segment": {"params": {"mode": "paper", **segment}},
+                               "train": {"params": {"method": "paper", "epochs": 3, **train}},
+                               "train-baseline": {}, "evaluate-depth": {}})
+        return resolve(load_manifest(m, reg, cache_root=tmp_path / "c"), reg)
+
+    rigid = {"refresh_every": 2, "refresh_mode": "rigid", "refresh_flow": "dis"}
+    a, b = nodes({"rigid_px": 20.0}, **rigid), nodes({"rigid_px": 26.4}, **rigid)
+    assert a["segment"].key == b["segment"].key
+    assert a["train"].key != b["train"].key and a["train"].extra["refresh_segment"] != b["train"].extra["refresh_segment"]
+    assert a["train-baseline"].key == b["train-baseline"].key and "refresh_segment" not in a["train-baseline"].extra
+    never_a, never_b = nodes({"rigid_px": 20.0}, refresh_every=0), nodes({"rigid_px": 26.4}, refresh_every=0)
+    assert never_a["train"].key == never_b["train"].key and "refresh_segment" not in never_a["train"].extra

@@ -276,3 +276,25 @@ def test_refresh_flow_dis_and_backward_are_keyed_only_when_set_and_need_rigid_mo
     assert both.extra["refresh_backward"] is True and "refresh_backward" not in dis.extra
     with pytest.raises(UserError, match="refresh_backward: true needs refresh_mode: rigid"):
         node({"refresh_backward": True})
+
+
+def test_flow_valid_leaves_out_what_the_target_does_not_confirm() -> None:
+    """L_flow against a target that is 2 px off in one box: with flow_valid False on that box (the
+    flow entry's forward-backward check failed there) the term is the error of the other pixels,
+    i.e. 0; the FlowNet's own loss is unchanged."""
+    out, a, b, shift = _camera_pair()
+    regions = build_region_batch(a, b, masks_from_labels(torch.zeros(1, H, W, dtype=torch.long)))
+    target = shift.clone()
+    target[:, 0, 8:16, 16:32] = 0.0                                   # 2 px off the synthesis
+    valid = torch.ones(1, 1, H, W, dtype=torch.bool)
+    plain = joint_objectives(out, a, b, K1, regions, JointLossConfig(), flow_target=target, flow_valid=valid)
+    assert plain.terms["flow_dp"] == pytest.approx(2.0 * 128 / (H * W), rel=1e-3)
+    valid[:, :, 8:16, 16:32] = False
+    masked = joint_objectives(out, a, b, K1, regions, JointLossConfig(), flow_target=target, flow_valid=valid)
+    assert masked.terms["flow_dp"] == pytest.approx(0.0, abs=1e-4)
+    assert masked.terms["flow_net"] == pytest.approx(plain.terms["flow_net"])
+    valid[:, :, :, :8] = False                                        # and 2 px off in half the box
+    target[:, 0, 8:16, 16:24] = 0.0
+    valid[:, :, 8:16, 16:24] = True
+    half = joint_objectives(out, a, b, K1, regions, JointLossConfig(), flow_target=target, flow_valid=valid)
+    assert half.terms["flow_dp"] == pytest.approx(2.0 * 64 / (H * W - 64 - 8 * H), rel=1e-3)

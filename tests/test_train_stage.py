@@ -183,10 +183,10 @@ def test_cached_flow_target_follows_the_masks_or_stays_initial(site: Path, monke
     seen: list[tuple[list[str], torch.Tensor]] = []
     real = step_mod.joint_objectives
 
-    def spy(out, frames_t, frames_t1, K, regions, config, flow_target=None):
-        assert flow_target is not None
+    def spy(out, frames_t, frames_t1, K, regions, config, flow_target=None, flow_valid=None):
+        assert flow_target is not None and flow_valid is None  # these flow entries have no fb_check
         seen.append((list(current_keys), flow_target.clone()))
-        return real(out, frames_t, frames_t1, K, regions, config, flow_target)
+        return real(out, frames_t, frames_t1, K, regions, config, flow_target, flow_valid)
 
     current_keys: list[str] = []
     real_paper = step_mod.paper_objectives

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
+import cv2
 import numpy as np
 import yaml
 
@@ -38,12 +39,22 @@ def make_entry(root: Path, stage: str, key: str, params: dict[str, Any], inputs:
     return e
 
 
-def shard_entry(root: Path, Ks: Mapping[str, np.ndarray], size: tuple[int, int]) -> Entry:
-    """A non-synthetic shard entry: one sample per key of ``Ks`` (grey frames of ``size = (w, h)``,
-    K (3, 3) as given, meta naming a drive and frame)."""
+def textured_frames(h: int, w: int, shifts: tuple[int, int, int] = (-2, 0, 3)) -> list[np.ndarray]:
+    """Three ``(h, w, 3)`` uint8 frames of one smooth random texture, shifted right by ``shifts`` px
+    (prev, cur, next): the flows to t-1 and t+1 differ."""
+    rng = np.random.default_rng(0)
+    big = cv2.GaussianBlur(rng.uniform(0, 255, (h, w + 16)).astype(np.float32), (0, 0), 2.0)
+    big = cv2.normalize(big, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+    return [np.repeat(big[:, 8 - s:8 - s + w, None], 3, axis=2) for s in shifts]
+
+
+def shard_entry(root: Path, Ks: Mapping[str, np.ndarray], size: tuple[int, int], textured: bool = False) -> Entry:
+    """A non-synthetic shard entry: one sample per key of ``Ks`` (grey frames of ``size = (w, h)``, or
+    :func:`textured_frames`; K (3, 3) as given, meta naming a drive and frame)."""
     w, h = size
     grey = np.full((h, w, 3), 128, np.uint8)
-    samples = [(k, grey, grey, grey, np.asarray(K, np.float32), {"drive": "toy", "frame": i, "side": "l"})
+    prev, cur, nxt = textured_frames(h, w) if textured else (grey, grey, grey)
+    samples = [(k, prev, cur, nxt, np.asarray(K, np.float32), {"drive": "toy", "frame": i, "side": "l"})
                for i, (k, K) in enumerate(sorted(Ks.items()))]
 
     def write(pw: PartWriter) -> None:

@@ -5,6 +5,8 @@ segment stage, the trainer's cached-flow join, ``cache show-sample`` and the rig
     rigid/<part>.npz   the same for the rigid flow of a checkpoint's depth + pose (``rigid: true``)
     back/<part>.npz    with ``backward: true``: the flow t -> t-1 of the same source
     rigid_back/<part>.npz  with ``backward: true``: the rigid flow t -> t-1
+    valid/<part>.npz   with ``fb_check: true``: {sample key: (H, W) uint8}, 1 where the flow t -> t+1
+                       passes the forward-backward check against the flow t+1 -> t and lands in the image
     stats/<part>.json  {samples, mean_magnitude_px, ...}
     summary.json       the whole entry (finalize)
 """
@@ -32,10 +34,29 @@ def load_flows(flow: Entry, part: str, rigid: bool = False, backward: bool = Fal
     return load_npz(flow.file(flow_file(part, rigid, backward)))
 
 
+def _param(flow: Entry, name: str) -> bool:
+    """Whether the entry's recorded params set ``name`` (entries older than the param have none)."""
+    return bool(((flow.meta() or {}).get("params") or {}).get(name))
+
+
 def has_backward(flow: Entry) -> bool:
-    """Whether the entry holds the flows t -> t-1 (``back/``, ``rigid_back/``): its params say
-    ``backward: true`` (entries older than the param have none)."""
-    return bool(((flow.meta() or {}).get("params") or {}).get("backward"))
+    """Whether the entry holds the flows t -> t-1 (``back/``, ``rigid_back/``): ``backward: true``."""
+    return _param(flow, "backward")
+
+
+def valid_file(part: str) -> str:
+    """The entry-relative path of one part's flow-validity masks (``fb_check: true``)."""
+    return f"valid/{part}.npz"
+
+
+def has_valid(flow: Entry) -> bool:
+    """Whether the entry holds validity masks (``valid/``): ``fb_check: true``."""
+    return _param(flow, "fb_check")
+
+
+def valid_files(flow: Entry) -> list:
+    """Every part's validity-mask file, in part order."""
+    return [flow.file(valid_file(p)) for p in flow.parts()]
 
 
 def flow_files(flow: Entry) -> list:

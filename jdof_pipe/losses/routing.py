@@ -83,19 +83,22 @@ def _flow_valid(covered: Tensor, errors: WarpErrors, identity: Tensor | None, re
 
 def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: Tensor,
                      regions: RegionBatch, config: JointLossConfig = JointLossConfig(),
-                     flow_target: Tensor | None = None) -> Objectives:
+                     flow_target: Tensor | None = None, flow_valid: Tensor | None = None) -> Objectives:
     """The two objectives from one forward pass.
 
     frames ``(B, 3, H, W)``, K ``(B, 3, 3)`` at full resolution, regions over those B samples;
     flow_target ``(B, 2, H, W)``:
     the flow DepthNet/PoseNet's L_flow compares the synthesised flow with (default: the FlowNet's
-    finest output, detached, as the paper; e.g. a cached DIS flow to break the cold start).
+    finest output, detached, as the paper; e.g. a cached DIS flow to break the cold start);
+    flow_valid ``(B, 1, H, W)`` bool or None: L_flow counts only there (the target's own validity,
+    :mod:`jdof_pipe.flow.validity`).
     """
     b, _, h, w = frames_t.shape
     idx = regions.sample_index
     Kn, ft, ft1 = K[idx], frames_t[idx], frames_t1[idx]
     T_fwd, T_bwd = pose_vec_to_mat(out.pose_fwd), pose_vec_to_mat(out.pose_bwd)
     covered = composite(torch.ones_like(regions.masks_t), regions.masks_t, idx, b) > 0
+    flow_covered = covered if flow_valid is None else covered & flow_valid
     target = out.flows[0].detach() if flow_target is None else flow_target.detach()
     if tuple(target.shape[-2:]) != (h, w):
         raise ValueError(f"finest flow is {tuple(target.shape[-2:])}, frames are {(h, w)}")
@@ -117,7 +120,7 @@ def joint_objectives(out: JointOutputs, frames_t: Tensor, frames_t1: Tensor, K: 
         per_item = bilateral_loss(errors, identity if config.automask else None)
         ph_terms.append(sum_over_regions(per_item, idx, b).mean())
         synth = synthesize_flow(depth_t, T_fwd, Kn, regions.masks_t, idx, b)
-        fl_terms.append(flow_epe_loss(synth, target, _flow_valid(covered, errors, identity, regions, config)))
+        fl_terms.append(flow_epe_loss(synth, target, _flow_valid(flow_covered, errors, identity, regions, config)))
         if config.smoothness_weight > 0:
             img = F.interpolate(regions.images_t, size=d_t.shape[-2:], mode="area")
             sm_terms.append(disparity_smoothness(d_t, img) / (2 ** s))

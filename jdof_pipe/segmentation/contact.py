@@ -30,6 +30,14 @@ stands when it has ``stand`` (0.25) times as many such low pixels as floating on
 far from 0 (-3: four times farther than the ground) because a flow that under-reads a large
 displacement (the near field, a border) also reads as "beyond the ground".
 
+With the flow t -> t-1 as well (the ``flow`` stage's ``backward: true``), a pixel is kept as sinking
+only where that flow, read the same way under its own fitted ego-motion, sinks too. Where a static
+point leaves the view of t+1 (the near field at the image's side on a forward drive), DIS has
+nothing to match and its flow may point towards the focus of expansion: a sink, as a car ahead at
+our speed is. Frame t-1 still sees that point, and its flow there is a static one; a car that keeps
+or beats our speed shows no or negative parallax in both directions. Floating pixels are tested
+forward only.
+
 What this cannot see: a car approaching slower than about a third of our speed (its wheels float
 below ``lo``), a car whose region also holds enough road or kerb at low heights (it reads as
 standing), and static pixels at car height whose region holds none of their lower part (the middle
@@ -149,18 +157,35 @@ def standing_regions(paper: np.ndarray, floats: np.ndarray, low: np.ndarray, sta
     return out
 
 
+def sinks_back(back: tuple[np.ndarray, EgoMotion], paper: np.ndarray, below: float) -> np.ndarray | None:
+    """``(H, W)`` bool: where the flow t -> t-1 (``back = (flow, its ego-motion)``) also reads as
+    beyond the ground (``q < below``, NaN counting as not); None where it gives no heights."""
+    q = apparent_height(back[0], back[1], paper)
+    if q is None:
+        return None
+    with np.errstate(invalid="ignore"):
+        return q < below
+
+
 def contact_filter(paper: np.ndarray, flow: np.ndarray, ego: EgoMotion, min_area: float,
-                   low: float = LOW, high: float = HIGH, below: float = BELOW, stand: float = STAND) -> np.ndarray:
+                   low: float = LOW, high: float = HIGH, below: float = BELOW, stand: float = STAND,
+                   back: tuple[np.ndarray, EgoMotion] | None = None) -> np.ndarray:
     """The paper's labels ``(H, W)`` uint8 -> the parts of their regions that float or sink (module
     docstring), ``(H, W)`` uint8, 0 = static, 1..k by decreasing area. flow ``(H, W, 2)`` float32;
-    min_area in px of this image."""
+    min_area in px of this image. back: the flow t -> t-1 ``(H, W, 2)`` float32 and its fitted
+    ego-motion, or None: with it a pixel sinks only where t-1 agrees (module docstring)."""
     q = apparent_height(flow, ego, paper)
     if q is None:
         return paper
     with np.errstate(invalid="ignore"):
         floats = (q >= low) & (q <= high)
         ground = (q >= GROUND_Q) & (q < low)
-        moving = (floats & ~standing_regions(paper, floats, ground, stand)[paper]) | (q < below)
+        sinks = q < below
+    if back is not None:
+        agree = sinks_back(back, paper, below)
+        if agree is not None:
+            sinks &= agree
+    moving = (floats & ~standing_regions(paper, floats, ground, stand)[paper]) | sinks
     moving = cv2.medianBlur(moving.astype(np.uint8) * np.uint8(255), VOTE) > 0
     kept = np.where(moving, paper, np.uint8(0)).astype(np.uint8)
     area = areas(kept)

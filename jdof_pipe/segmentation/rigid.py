@@ -20,10 +20,13 @@ regions as in residual mode (:mod:`.moving`: majority vote, closing, 8-connected
 small regions dropped, static components -> 0, moving ones 1..k by area).
 
 With the flows t -> t-1 as well (the ``flow`` stage's ``backward: true``), a pixel whose rigid flow
-t -> t+1 leaves the image is tested against t-1 instead: it has no match in frame t+1, so the
-flow's error there is no evidence of motion (the near road along the lower border of a forward
-drive, where DIS makes many of its static false positives), while it is still seen in t-1. Pixels
-that stay in view are tested forward only, as without the backward flows.
+t -> t+1 or whose flow t -> t+1 leaves the image is tested against t-1 instead: it has no match in
+frame t+1, so the flow's error there is no evidence of motion (the near road along the lower border
+of a forward drive, where DIS makes many of its static false positives), while it is still seen in
+t-1. Either flow may be the one that knows: the rigid flow of a depth predicted too far stays in
+view where the point leaves it, and a flow that under-reads a large displacement stays in view
+where the rigid flow leaves it. Pixels that both keep in view are tested forward only, as without
+the backward flows.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from typing import TYPE_CHECKING, Iterable
 
 import numpy as np
 
+from jdof_pipe.flow.validity import in_view
 from jdof_pipe.segmentation.moving import grid_mean, moving_labels
 
 PX = 4.4      # px at the paper's 1216 px width (segment_motion scales it): 1.5 px at 416
@@ -49,30 +53,22 @@ def disagrees(flow: np.ndarray, rigid: np.ndarray, px: float, ratio: float) -> n
     return err > np.maximum(np.float32(px), np.float32(ratio) * mag)
 
 
-def in_view(rigid: np.ndarray, block: int, shape: tuple[int, int]) -> np.ndarray:
-    """``(h, w)`` bool on the ``block`` grid: where the block centre, moved by ``rigid`` ``(h, w, 2)``
-    (the block means of a rigid flow, px), stays inside an image of ``shape = (H, W)``."""
-    c = (block - 1) / 2.0
-    x = np.arange(rigid.shape[1], dtype=np.float32)[None, :] * block + c + rigid[..., 0]
-    y = np.arange(rigid.shape[0], dtype=np.float32)[:, None] * block + c + rigid[..., 1]
-    return (x >= 0) & (x <= shape[1] - 1) & (y >= 0) & (y <= shape[0] - 1)
-
-
 def segment_rigid(flow: np.ndarray, rigid: np.ndarray, min_area: float, px: float = PX, ratio: float = RATIO,
                   bridge: float = 8.0, block: int = 2, back: np.ndarray | None = None,
                   rigid_back: np.ndarray | None = None) -> np.ndarray:
     """Rigid-mode labels for ``flow`` and ``rigid`` ``(H, W, 2)`` float32 -> ``(H, W)`` uint8, 0 = static,
     1..k moving regions by area (module docstring). ``back``, ``rigid_back``: the flow and the rigid
-    flow t -> t-1 (both or neither), the test where the rigid flow t -> t+1 leaves the image.
+    flow t -> t-1 (both or neither), the test where the rigid flow or the flow t -> t+1 leaves the image.
 
     min_area, px, bridge and block in px of this image (``segment_motion`` passes them already scaled).
     """
     h, w = flow.shape[:2]
-    rigid_grid = grid_mean(rigid, block)
-    moving = disagrees(grid_mean(flow, block), rigid_grid, px, ratio)
+    rigid_grid, flow_grid = grid_mean(rigid, block), grid_mean(flow, block)
+    moving = disagrees(flow_grid, rigid_grid, px, ratio)
     if back is not None and rigid_back is not None:
         behind = disagrees(grid_mean(back, block), grid_mean(rigid_back, block), px, ratio)
-        moving = np.where(in_view(rigid_grid, block, (h, w)), moving, behind)
+        ahead = in_view(rigid_grid, block, (h, w)) & in_view(flow_grid, block, (h, w))
+        moving = np.where(ahead, moving, behind)
     return moving_labels(moving, min_area, bridge, block, (h, w))
 
 
@@ -92,6 +88,14 @@ def load_rigid_flows(flow_entry: "Entry", part: str,
                                                                                    rigid=True, backward=True)
 
 
+def load_back_flows(flow_entry: "Entry", part: str, keys: Iterable[str]) -> dict[str, np.ndarray]:
+    """What contact mode reads besides the flow: ``{key: (H, W, 2) float16}``, the flows t -> t-1 of
+    ``keys`` where the entry has them (flow params ``backward: true``), else ``{}``."""
+    from jdof_pipe.flow.layout import has_backward
+
+    return _load(flow_entry, part, list(keys), rigid=False, backward=True) if has_backward(flow_entry) else {}
+
+
 def _load(flow_entry: "Entry", part: str, keys: list[str], rigid: bool, backward: bool) -> dict[str, np.ndarray]:
     from jdof_pipe.errors import UserError
     from jdof_pipe.flow.layout import flow_file, load_flows
@@ -99,9 +103,9 @@ def _load(flow_entry: "Entry", part: str, keys: list[str], rigid: bool, backward
     name = flow_file(part, rigid=rigid, backward=backward)
     if not flow_entry.file(name).is_file():
         what = ("rigid flows" if rigid else "flows") + (" t -> t-1" if backward else "")
-        raise UserError(f"{flow_entry.path}: segment mode rigid needs the flow entry's {what} ({name}): build it "
-                        "with flow params rigid: true (backward: true for the flows t -> t-1) and a kind: train "
-                        "checkpoint")
+        how = "backward: true" if not rigid else "rigid: true (backward: true for t -> t-1) and a kind: train checkpoint"
+        raise UserError(f"{flow_entry.path}: segment mode {'rigid' if rigid else 'rigid or contact'} needs the flow "
+                        f"entry's {what} ({name}): build it with flow params {how}")
     arrays = load_flows(flow_entry, part, rigid=rigid, backward=backward)
     missing = sorted(set(keys) - set(arrays))
     if missing:

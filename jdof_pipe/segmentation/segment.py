@@ -17,7 +17,8 @@ moving regions where the paper saw nothing.
 
 ``mode="contact"`` keeps the paper's regions only where the flow, read as a static point under
 the fitted ego-motion, stands off the ground (:mod:`.contact`): a car floating above the road
-(oncoming) or a point beyond it (a car ahead at our speed).
+(oncoming) or a point beyond it (a car ahead at our speed; with ``flow_back=`` only where the flow
+t -> t-1 agrees).
 
 ``mode="rigid"`` compares the flow with a given rigid flow (``rigid=``: the flow the current depth
 and pose give a static scene, :mod:`.rigid`): what disagrees by more than ``rigid_px`` and
@@ -79,15 +80,20 @@ def _finite(flow: np.ndarray, name: str) -> np.ndarray:
     return flow
 
 
+def _like_flow(a: np.ndarray, shape: tuple[int, ...], name: str, what: str) -> np.ndarray:
+    """A second ``(H, W, 2)`` field (``name`` the argument, ``what`` it in words): the flow's shape, finite."""
+    if not isinstance(a, np.ndarray) or a.shape != shape:
+        raise UserError(f"segment_motion: {name} must be an array of the flow's shape {shape}, got "
+                        f"{getattr(a, 'shape', type(a).__name__)}")
+    return _finite(a, what)
+
+
 def _check_rigid(rigid: np.ndarray | None, shape: tuple[int, ...], px: float, ratio: float) -> np.ndarray:
     if rigid is None:
         raise UserError("segment_motion: mode 'rigid' needs the rigid flow of the depth and pose (rigid=, (H, W, 2))")
-    if not isinstance(rigid, np.ndarray) or rigid.shape != shape:
-        raise UserError(f"segment_motion: rigid must be an array of the flow's shape {shape}, got "
-                        f"{getattr(rigid, 'shape', type(rigid).__name__)}")
     if not (px >= 0 and ratio >= 0):
         raise UserError(f"segment_motion: rigid_px and rigid_ratio must be >= 0, got {px} and {ratio}")
-    return _finite(rigid, "rigid flow")
+    return _like_flow(rigid, shape, "rigid", "rigid flow")
 
 
 def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None = None,
@@ -119,8 +125,9 @@ def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None
     rigid: ``(H, W, 2)`` float32 rigid flow t -> t+1 (px) for ``rigid`` mode; rigid_px (px of a 1216
     px wide image, scaled like ``bridge``), rigid_ratio: ``rigid`` mode calls a pixel moving when
     ``|flow - rigid| > max(rigid_px, rigid_ratio * |rigid|)``. flow_back, rigid_back: ``(H, W, 2)``
-    flow and rigid flow t -> t-1 (both or neither; ``rigid`` mode): a pixel whose rigid flow t -> t+1
-    leaves the image is tested against them instead (:mod:`.rigid`).
+    flow and rigid flow t -> t-1 (both or neither; ``rigid`` mode): a pixel whose rigid flow or flow
+    t -> t+1 leaves the image is tested against them instead (:mod:`.rigid`). In ``contact`` mode flow_back
+    alone: a point beyond the ground must be one in t-1 too (:mod:`.contact`).
     """
     flow = _check(flow, mode, min_area, threshold)
     area = effective_min_area(flow.shape, min_area)
@@ -131,10 +138,13 @@ def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None
         if (flow_back is None) != (rigid_back is None):
             raise UserError("segment_motion: flow_back and rigid_back go together (the flows t -> t-1)")
         if flow_back is not None:
-            flow_back = _check_rigid(flow_back, flow.shape, rigid_px, rigid_ratio)
-            rigid_back = _check_rigid(rigid_back, flow.shape, rigid_px, rigid_ratio)
+            flow_back = _like_flow(flow_back, flow.shape, "flow_back", "flow t -> t-1")
+            rigid_back = _like_flow(rigid_back, flow.shape, "rigid_back", "rigid flow t -> t-1")
         return segment_rigid(flow, rigid, area, px=rigid_px * s, ratio=rigid_ratio, bridge=bridge, block=block,
                              back=flow_back, rigid_back=rigid_back)
+    if rigid_back is not None or (flow_back is not None and mode != "contact"):
+        raise UserError(f"segment_motion: flow_back and rigid_back are for mode 'rigid' (both), flow_back "
+                        f"alone for mode 'contact'; mode is {mode!r}")
     if mode in ("residual", "hybrid"):
         moving = segment_residual(flow, area, K=K, kernels=kernels, threshold=residual_threshold,
                                   ratio=residual_ratio, bridge=bridge, block=block)
@@ -148,7 +158,12 @@ def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None
         from jdof_pipe.segmentation.egomotion import fit_egomotion, guess_intrinsics
 
         Kc = guess_intrinsics(*flow.shape[:2]) if K is None else np.asarray(K, np.float64)
-        return contact_filter(labels, flow, fit_egomotion(ws.smoothed, Kc), area)
+        ego = fit_egomotion(ws.smoothed, Kc)
+        back = None
+        if flow_back is not None:
+            flow_back = _like_flow(flow_back, flow.shape, "flow_back", "flow t -> t-1")
+            back = (flow_back, fit_egomotion(smooth_flow(flow_back, kernels), Kc))
+        return contact_filter(labels, flow, ego, area, back=back)
     if mode == "hybrid":
         from jdof_pipe.segmentation.hybrid import combine
 

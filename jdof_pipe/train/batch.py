@@ -24,7 +24,8 @@ class Batch:
     long (0 = primary region, 1..k dynamic) or None; keys: B sample keys; flow ``(B, 2, H, W)``
     float32 pixels, t -> t+1 (a cached flow entry, joined for ``flow_target: cached`` / ``initial``) or None;
     labels_t1 ``(B, H, W)`` long: the regions in frame t+1 (the segment stage's warped labels), or None
-    (a mask entry without them)."""
+    (a mask entry without them); flow_valid ``(B, 1, H, W)`` bool: where ``flow`` is valid (a flow
+    entry with ``fb_check: true``), or None."""
 
     prev: Tensor
     cur: Tensor
@@ -34,6 +35,7 @@ class Batch:
     keys: list[str]
     flow: Tensor | None = None
     labels_t1: Tensor | None = None
+    flow_valid: Tensor | None = None
 
     @property
     def size(self) -> int:
@@ -42,7 +44,7 @@ class Batch:
 
 def collate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Stack a list of reader samples: frames ``(B, 3, H, W)`` uint8, ``K`` ``(B, 3, 3)``,
-    ``labels`` / ``labels_t1`` ``(B, H, W)`` uint8 when present, ``pos`` ``(B,)`` long, ``padded`` ``(B,)`` bool, ``key`` list."""
+    ``labels`` / ``labels_t1`` / ``flow_valid`` ``(B, H, W)`` uint8 when present, ``pos`` ``(B,)`` long, ``padded`` ``(B,)`` bool, ``key`` list."""
     out: dict[str, Any] = {f: torch.stack([s[f] for s in samples]) for f in FRAMES}
     out["K"] = torch.stack([torch.as_tensor(s["K"], dtype=torch.float32) for s in samples])
     for name in ("labels", "labels_t1"):
@@ -50,6 +52,8 @@ def collate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:
             out[name] = torch.stack([s[name] for s in samples])
     if "flow" in samples[0]:
         out["flow"] = torch.stack([s["flow"] for s in samples])  # (B, H, W, 2) float16
+    if "flow_valid" in samples[0]:
+        out["flow_valid"] = torch.stack([s["flow_valid"] for s in samples])  # (B, H, W) uint8
     out["pos"] = torch.tensor([int(s["pos"]) for s in samples], dtype=torch.long)
     out["padded"] = torch.tensor([bool(s.get("padded", False)) for s in samples], dtype=torch.bool)
     out["key"] = [s["key"] for s in samples]
@@ -63,7 +67,7 @@ def to_device(raw: dict[str, Any], device: torch.device, channels_last: bool = F
     def frame(t: Tensor) -> Tensor:
         return (t.to(device, non_blocking=True).float() / 255.0).contiguous(memory_format=fmt)
 
-    labels, labels_t1 = raw.get("labels"), raw.get("labels_t1")
+    labels, labels_t1, valid = raw.get("labels"), raw.get("labels_t1"), raw.get("flow_valid")
     flow = raw.get("flow")
     if flow is not None:
         flow = flow.to(device, non_blocking=True).permute(0, 3, 1, 2).float().contiguous(memory_format=fmt)
@@ -71,4 +75,5 @@ def to_device(raw: dict[str, Any], device: torch.device, channels_last: bool = F
                  K=raw["K"].to(device, non_blocking=True),
                  labels=None if labels is None else labels.to(device, non_blocking=True).long(),
                  keys=list(raw["key"]), flow=flow,
-                 labels_t1=None if labels_t1 is None else labels_t1.to(device, non_blocking=True).long())
+                 labels_t1=None if labels_t1 is None else labels_t1.to(device, non_blocking=True).long(),
+                 flow_valid=None if valid is None else valid.to(device, non_blocking=True).unsqueeze(1) > 0)

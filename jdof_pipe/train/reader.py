@@ -16,7 +16,7 @@ from torch.utils.data import DataLoader
 from jdof_pipe.cache.entry import Entry
 from jdof_pipe.data.shard_entry import shard_list
 from jdof_pipe.data.stream import TripletStream, join_npz, npz_lookup
-from jdof_pipe.flow.layout import flow_files
+from jdof_pipe.flow.layout import flow_files, has_valid, valid_files
 from jdof_pipe.segmentation.layout import has_labels_t1, label_files
 from jdof_pipe.train.batch import collate
 from jdof_pipe.train.ddp import DistEnv
@@ -39,13 +39,16 @@ def make_stream(shards: Entry, seed: int, epoch: int, batch_size: int, env: Dist
                 flow: Entry | None = None) -> TripletStream:
     """This rank's stream for ``epoch`` (``pad`` policy: every rank takes the same step count),
     joined with ``segment``'s labels (and ``labels_t1`` where the entry has them) and ``flow``'s
-    float16 ``(H, W, 2)`` flow when given, resumed at ``reader_state`` when given."""
+    float16 ``(H, W, 2)`` flow when given (and its uint8 ``(H, W)`` ``flow_valid`` where the entry
+    has validity masks), resumed at ``reader_state`` when given."""
     rows = shard_list(shards)
     steps = [partial(join_npz, lookup=label_lookup(segment))] if segment is not None else []
     if segment is not None and has_labels_t1(segment):
         steps.append(partial(join_npz, lookup=label_lookup(segment, t1=True), field="labels_t1"))
     if flow is not None:
         steps.append(partial(join_npz, lookup=flow_lookup(flow), field="flow", dtype="float16", trailing=(2,)))
+        if has_valid(flow):  # where that flow is valid (flow params fb_check: true)
+            steps.append(partial(join_npz, lookup=npz_lookup(valid_files(flow)), field="flow_valid"))
     stream = TripletStream([r["path"] for r in rows], [r["count"] for r in rows], seed=seed, epoch=epoch,
                            rank=env.rank, world_size=env.world_size, policy="pad", shuffle=True,
                            batch_size=batch_size, steps=steps)

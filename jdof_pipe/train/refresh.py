@@ -9,7 +9,7 @@ exports all three nets as a ``kind: train`` checkpoint instead and builds the fl
 current depth and pose; with ``flow="dis"`` that flow entry is DIS's (the manifest's flow-stage DIS
 settings) instead of the FlowNet's, and the exported nets give only the rigid flow; ``backward=True``
 adds the flows t -> t-1 (flow param ``backward``), which the rigid test uses where the rigid flow
-t -> t+1 leaves the image. Under DDP every
+or the flow t -> t+1 leaves the image. Under DDP every
 rank builds its share of the parts (``shard_index = rank``) and waits for the rest. The flow entry's
 key is a hash of the exported file's bytes, so a resumed run that refreshes from the same weights
 reuses the same entries. The stages run in the trainer's process, which keeps its torch threads

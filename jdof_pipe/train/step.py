@@ -48,7 +48,7 @@ def paper_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig, b
     Needs ``batch.labels`` ``(B, H, W)``; the regions in frame t+1 are ``batch.labels_t1`` (the
     segment stage's labels warped to t+1) or, for a mask entry without them, frame t's again.
     ``cached_flow``: L_flow's target for DepthNet/PoseNet is ``batch.flow`` (the cached flow entry)
-    instead of the FlowNet's.
+    instead of the FlowNet's, counted only where ``batch.flow_valid`` when the entry has it.
     ``max_regions``: at most this many dynamic regions per sample (:func:`cap_regions`); ``full_depth``:
     the DepthNet sees the full frames, not the masked copies (train param ``depth_input: full``)."""
     if batch.labels is None:
@@ -66,7 +66,9 @@ def paper_objectives(nets: TrainNets, batch: Batch, loss_cfg: JointLossConfig, b
     if not bilateral:
         regions = dataclasses.replace(regions, masks_t1=torch.zeros_like(regions.masks_t1))
     target = batch.flow if cached_flow else None
-    return (joint_objectives(out, batch.cur, batch.next, batch.K, regions, loss_cfg, flow_target=target),
+    valid = batch.flow_valid if cached_flow else None
+    return (joint_objectives(out, batch.cur, batch.next, batch.K, regions, loss_cfg, flow_target=target,
+                             flow_valid=valid),
             int(regions.images_t.shape[0]))
 
 
