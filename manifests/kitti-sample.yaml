@@ -14,4 +14,6 @@ stages:
   flow:
     params: {source: dis, dis_preset: medium, backward: true}   # the flow t -> t-1 too, for contact mode
   segment:
-    params: {mode: contact, min_area: 3000}   # paper regions off the ground; a sink must sink in t-1 too
+    # as the demo's cold start: paper regions off the ground (a sink must sink in t-1 too); the paper
+    # regions that stay on it are in no region (label 255), left out of training
+    params: {mode: contact, min_area: 3000, unconfirmed: ignore}

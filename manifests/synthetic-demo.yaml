@@ -27,17 +27,22 @@ stages:
   flow:
     # DIS medium, tracked down to full resolution with 4 px patches at every pixel, no patch mean
     # normalisation (constant lighting here) and a lighter refinement smoothness (benchmarks/segment_iou.py)
+    # backward: the flow t -> t-1 too, for contact mode's check of a point beyond the ground
     params: {source: dis, dis_preset: medium, dis_finest_scale: 0, dis_patch_size: 4, dis_patch_stride: 1,
-             dis_mean_normalization: false, dis_refine_alpha: 10.0}
+             dis_mean_normalization: false, dis_refine_alpha: 10.0, backward: true}
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
   segment:
-    # the cold start: the paper's edge method on the DIS flow, recall 0.72, precision 0.57 of the moving
-    # objects with >= 4 px own motion (summary.json quality; jdof-pipe results). mode contact gives
-    # 0.59 / 0.75, and with flow params backward: true 0.53 / 0.77 and no static region on KITTI
-    # 0013's left side instead of 12, but the trained depth on moving objects was worse on each of three
-    # seeds both times (docs/EXPERIMENTS.md). rigid_px / rigid_ratio: the thresholds of train's rigid
-    # refresh (used, and keyed, in mode rigid only; they key the train entry through its refresh)
-    params: {mode: paper, min_area: 3000, rigid_px: 26.4, rigid_ratio: 0.7}
+    # the cold start: the paper's edge method on the DIS flow, kept where the flow, read as a static
+    # point under the fitted ego-motion, floats above the ground or sinks below it in t+1 and t-1
+    # (mode contact: recall 0.53, precision 0.77 of the moving objects with >= 4 px own motion;
+    # summary.json quality, jdof-pipe results). unconfirmed: ignore puts the paper regions it drops
+    # (18 % of the pixels: static objects at a depth edge, where DIS errs most) in no region, so
+    # training fits neither a pose nor the flow there. Against the paper's regions as they are
+    # (mode paper): static AbsRel 0.015 better, moving objects 0.038 worse over three seeds, and no
+    # dynamic region on KITTI 0013's static left side instead of 12 (docs/EXPERIMENTS.md).
+    # rigid_px / rigid_ratio: the thresholds of train's rigid refresh (used, and keyed, in mode rigid
+    # only; they key the train entry through its refresh)
+    params: {mode: contact, unconfirmed: ignore, min_area: 3000, rigid_px: 26.4, rigid_ratio: 0.7}
     resources: {cpus: 1, mem: 2G, time: "00:20:00"}
   flow-pretrain:
     # the FlowNet's cold start for train (flownet_init: pretrain): 300 steps regressing the DIS flow
@@ -55,8 +60,9 @@ stages:
     # of the 208x64 training size, ~6x smaller than at the paper's 1216x352): at the paper's 0.1 one
     # training seed in three collapsed to a constant depth. One mask refresh, before epoch 12: DIS
     # against the rigid flow of the EMA DepthNet + PoseNet (refresh_mode rigid, refresh_flow dis), a
-    # pixel whose rigid flow or flow leaves the image tested against t-1 (refresh_backward): recall 0.73,
-    # precision 0.73 for the 3 largest regions (seed 0), depth equal within the noise over three seeds.
+    # pixel whose rigid flow or flow leaves the image tested against t-1 (refresh_backward): recall
+    # 0.72-0.73, precision 0.71-0.73 for the 3 largest regions (seeds 0-2), depth equal within the
+    # noise over three seeds.
     # Earlier refreshes hurt: at epoch 8 the younger nets' masks (0.76 / 0.50) made moving-object depth
     # worse on each of three seeds (docs/EXPERIMENTS.md). 16 epochs, not 12, since
     # the step became 1.4x faster: all and static AbsRel better on each of three seeds. flow_automask

@@ -13,17 +13,19 @@ Params:    ``mode`` (``paper``: the paper's edge-based segmentation; ``residual`
            flow or flow leaves the image is tested against t-1; in ``contact`` mode a point beyond the ground
            stays moving only where the flow t -> t-1 agrees); ``oracle``:
            the synthetic world's exact masks, no flow read, :mod:`jdof_pipe.segmentation.oracle`),
-           ``min_area`` (px at 352x1216, scaled with the image area), ``threshold``, and for
-           ``rigid`` mode ``rigid_px`` and ``rigid_ratio`` (keyed only in that mode).
+           ``min_area`` (px at 352x1216, scaled with the image area), ``threshold``, for
+           ``rigid`` mode ``rigid_px`` and ``rigid_ratio`` (keyed only in that mode), for ``contact``
+           mode ``unconfirmed`` (``ignore``: the paper's regions the contact test drops are in no
+           region, label 255, and training leaves them out; keyed only when not ``static``).
 Outputs:   ``labels/<part>.npz``    one (H, W) uint8 label map per sample key: 0 = primary (static)
-                                    region, 1..k dynamic regions, largest first
+                                    region, 1..k dynamic regions, largest first, 255 = no region
            ``labels_t1/<part>.npz`` frame t+1's labels: the label map forward-warped by the flow
                                     (:mod:`jdof_pipe.segmentation.warp_labels`)
            ``regions/<part>.parquet`` and ``regions.parquet``: a row per region (key, shard, region,
                                     area, bbox, mean flow, fraction, flow entry key, params hash)
            ``quality/<part>.json``  mask-quality pixel counts against the synthetic world's GT
                                     (:mod:`jdof_pipe.segmentation.quality`), or why there are none
-           ``summary.json``         counts of regions, and ``quality``: recall / precision, also
+           ``summary.json``         counts of regions, ``ignored_fraction`` (pixels in no region), ``quality``: recall / precision, also
                                     ``capped`` to each sample's k largest regions (what a training
                                     with ``max_regions: k`` uses); null, with ``quality_reason``, on
                                     data without GT
@@ -38,7 +40,7 @@ from typing import Any, Mapping
 
 from jdof_pipe.manifest.model import Manifest
 from jdof_pipe.segmentation.rigid import PX, RATIO
-from jdof_pipe.segmentation.segment import MODES
+from jdof_pipe.segmentation.segment import MODES, UNCONFIRMED
 from jdof_pipe.stage import Context, Param, PartWriter, Resources, Stage
 
 RIGID_PARAMS = ("rigid_px", "rigid_ratio")
@@ -56,20 +58,25 @@ PARAMS = {
                       "rigid_ratio times the rigid flow's length", minimum=0, keyed=False),
     "rigid_ratio": Param(RATIO, float, "rigid mode: the flow's distance from the rigid flow must also exceed this "
                          "fraction of the rigid flow's length (unitless)", minimum=0, keyed=False),
+    "unconfirmed": Param("static", str, "contact mode only: the paper's regions the contact test drops join the static "
+                         "region (static) or are in no region, label 255, left out of training's losses (ignore)",
+                         choices=UNCONFIRMED, keyed=False),
 }
 
 
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
     # contact and rigid mode changed what they make of the flows t -> t-1 (a flow entry with backward:
     # true): the same inputs may now give other labels, so their entries got new keys
-    if params["mode"] == "contact":
-        return {"contact_version": 2}
+    if params["mode"] == "contact":  # unconfirmed keyed when it is not the default (older keys stand)
+        return {"contact_version": 2, **({} if params["unconfirmed"] == "static" else
+                                         {"unconfirmed": params["unconfirmed"]})}
     return {**{k: params[k] for k in RIGID_PARAMS}, "rigid_version": 2} if params["mode"] == "rigid" else {}
 
 
 def _params_hash(params: dict) -> str:
     """A short hash of the params that shape the labels (the rigid ones in rigid mode only)."""
-    used = {k: v for k, v in params.items() if params["mode"] == "rigid" or k not in RIGID_PARAMS}
+    used = {k: v for k, v in params.items() if (params["mode"] == "rigid" or k not in RIGID_PARAMS)
+            and (k != "unconfirmed" or (params["mode"] == "contact" and v != "static"))}
     return hashlib.sha256(json.dumps(used, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -91,6 +98,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     from jdof_pipe.segmentation.layout import labels_file, quality_file, regions_file
     from jdof_pipe.segmentation.oracle import oracle_labels
     from jdof_pipe.segmentation.quality import add_counts, empty_counts, frame_counts
+    from jdof_pipe.segmentation.regions import IGNORE
     from jdof_pipe.segmentation.rigid import load_back_flows, load_rigid_flows
     from jdof_pipe.segmentation.sample_gt import world_of
     from jdof_pipe.segmentation.warp_labels import warp_labels
@@ -106,7 +114,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     else:  # contact mode uses the flows t -> t-1 where the entry has them
         rigid_inputs = ({}, load_back_flows(flow_entry, part, flows) if p["mode"] == "contact" else {}, {})
     labels, labels_t1, rows = {}, {}, []
-    counts, without_gt = empty_counts(), 0
+    counts, without_gt, ignored, pixels = empty_counts(), 0, 0, 0
     for key in sorted(flows):
         flow = flows[key].astype(np.float32)
         if key not in samples:
@@ -123,9 +131,12 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
             rigid, back, rigid_back = (a[key].astype(np.float32) if key in a else None for a in rigid_inputs)
             lab = segment_motion(flow, mode=p["mode"], min_area=p["min_area"], threshold=p["threshold"],
                                  K=intrinsics_at(K, size, flow.shape), rigid=rigid, rigid_px=p["rigid_px"],
-                                 rigid_ratio=p["rigid_ratio"], flow_back=back, rigid_back=rigid_back).astype(np.uint8)
+                                 rigid_ratio=p["rigid_ratio"], flow_back=back, rigid_back=rigid_back,
+                                 unconfirmed=p["unconfirmed"] if p["mode"] == "contact" else "static").astype(np.uint8)
         labels[key], labels_t1[key] = lab, warp_labels(lab, flow)
-        for r in region_stats(lab, flow):
+        pixels += lab.size
+        ignored += int((lab == IGNORE).sum())
+        for r in (r for r in region_stats(lab, flow) if r["region"] != IGNORE):
             rows.append({"key": key, "shard": part, **r, "flow_entry": flow_entry.key, "params_hash": _params_hash(p)})
         if gt is not None:
             counts = add_counts(counts, frame_counts(lab, gt.obj, gt.motion))
@@ -134,6 +145,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
     save_npz(w.path(labels_file(part, t1=True)), labels_t1)
     pq.write_table(pa.Table.from_pylist(rows), w.path(regions_file(part)))
     quality = {"counts": counts, "samples_without_gt": without_gt} if world is not None else {"reason": no_gt}
+    quality.update(ignored_px=ignored, pixels=pixels)
     w.path(quality_file(part)).write_text(json.dumps(quality, sort_keys=True) + "\n")
 
 
@@ -158,6 +170,7 @@ def _finalize(ctx: Context, w: PartWriter) -> None:
         "samples": len(dynamic), "regions": len(keys),
         "samples_with_dynamic_regions": sum(c > 0 for c in counts),
         "mean_dynamic_regions": sum(counts) / max(1, len(counts)), "mode": ctx.params["mode"],
+        "ignored_fraction": sum(q.get("ignored_px", 0) for q in quality) / max(1, sum(q.get("pixels", 0) for q in quality)),
         **parts_summary(quality)}, indent=1) + "\n")
 
 

@@ -35,7 +35,9 @@ def test_run_all_then_results(tmp_path: Path) -> None:
     assert "Training losses" in out and "lower after training" in out
     assert "masks, epoch 0: segment " in out and "masks, epoch 1: segment " in out  # refresh_every 1
     # both counts come from the real segment entries' summaries (not the missing-entry fallback)
-    assert len(re.findall(r"masks, epoch \d: segment \w+ \(\d+ dynamic regions in [1-9]\d* samples[;)]", out)) == 2
+    assert len(re.findall(r"masks, epoch \d: segment \w+ \(\d+ dynamic regions in [1-9]\d* samples[;,)]", out)) == 2
+    # the cold start (contact mode, unconfirmed: ignore) puts some pixels in no region; the rigid refresh none
+    assert re.search(r"masks, epoch 0: [^\n]* samples, \d+\.\d % of the pixels in no region", out)
     report = Path(out.split("report: ")[1].strip())
     assert report.is_file() and report.stat().st_size > 10_000
     again = subprocess.run(cli + ["run", "all", "-m", str(m), "--cache-root", str(tmp_path / "c")],

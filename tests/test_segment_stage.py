@@ -155,5 +155,36 @@ def test_only_contact_and_rigid_mode_add_to_the_key() -> None:
     assert _key_extra({**base, "mode": "paper"}, None) == {}
     assert _key_extra({**base, "mode": "residual"}, None) == {}
     assert _key_extra({**base, "mode": "contact"}, None) == {"contact_version": 2}
+    assert _key_extra({**base, "mode": "contact", "unconfirmed": "ignore"}, None) == {
+        "contact_version": 2, "unconfirmed": "ignore"}
+    assert _key_extra({**base, "mode": "paper", "unconfirmed": "ignore"}, None) == {}
     assert _key_extra({**base, "mode": "rigid", "rigid_px": 26.4}, None) == {
         "rigid_px": 26.4, "rigid_ratio": base["rigid_ratio"], "rigid_version": 2}
+
+
+def test_unconfirmed_ignore_through_the_stage(tmp_path: Path) -> None:
+    """Contact mode with ``unconfirmed: ignore``: the static sign the paper outlines is label 255,
+    has no row in regions.parquet, and summary.json gives its share; other modes ignore the param."""
+    import pyarrow.parquet as pq
+
+    from jdof_pipe.segmentation.regions import IGNORE
+    from tests.scenes import Box, make_scene
+
+    s = make_scene(h=H, w=W, boxes=(Box(-3.5, -1.5, 0.15, 1.65, 14.0, move=(0.0, 0.0, -1.0)),
+                                    Box(-1.2, 1.2, -1.5, -0.3, 7.0)), cam_h=1.65)  # oncoming car, sign
+    shards = shard_entry(tmp_path / "cache", {"sign": s.K}, (W, H))
+    flow_e = flow_entry(tmp_path / "cache", shards, {PART: {"sign": s.flow}})
+    seg = run_segment(tmp_path, flow_e, mode="contact", unconfirmed="ignore")
+    labels = load_npz(seg.file(f"labels/{PART}.npz"))["sign"]
+    stored = load_npz(flow_e.file(f"flow/{PART}.npz"))["sign"].astype(np.float32)
+    np.testing.assert_array_equal(labels, segment_motion(stored, mode="contact", K=s.K, unconfirmed="ignore"))
+    assert (labels[s.masks[1]] == IGNORE).mean() > 0.9
+    summary = json.loads(seg.file("summary.json").read_text())
+    assert summary["ignored_fraction"] == pytest.approx((labels == IGNORE).mean())
+    assert summary["ignored_fraction"] > 0.01 and summary["regions"] == 2  # primary + the car
+    assert IGNORE not in pq.read_table(seg.file("regions.parquet")).column("region").to_pylist()
+    static = run_segment(tmp_path, flow_e, mode="contact")
+    assert static.key != seg.key
+    assert json.loads(static.file("summary.json").read_text())["ignored_fraction"] == 0.0
+    paper = run_segment(tmp_path, flow_e, mode="paper")
+    assert run_segment(tmp_path, flow_e, mode="paper", unconfirmed="ignore").key == paper.key

@@ -116,3 +116,29 @@ def test_with_the_flow_to_t_minus_1_a_point_beyond_the_ground_must_be_one_there_
         segment_motion(flow, mode="contact", K=fwd.K, flow_back=back[:-1])
     with pytest.raises(UserError, match="flow_back alone for mode 'contact'"):
         segment_motion(flow, mode="paper", flow_back=back)
+
+
+def test_unconfirmed_ignore_puts_the_dropped_regions_in_no_region() -> None:
+    """The paper's edge method outlines the static sign; the contact test drops it. With
+    ``unconfirmed="ignore"`` its pixels get label 255 instead of joining the static region, and
+    everything else is labelled as with ``"static"``."""
+    from jdof_pipe.segmentation.regions import IGNORE
+
+    s = make_scene(h=128, w=416, boxes=(ONCOMING, SIGN), cam_h=CAM_H)
+    oncoming, sign = s.masks
+    paper = segment_motion(s.flow, mode="paper", K=s.K)
+    static = segment_motion(s.flow, mode="contact", K=s.K)
+    ignore = segment_motion(s.flow, mode="contact", K=s.K, unconfirmed="ignore")
+    dropped = (paper > 0) & (static == 0)
+    assert (ignore[sign] == IGNORE).mean() > 0.9                     # the sign: in no region
+    assert ((ignore > 0) & (ignore != IGNORE) & oncoming).sum() > 0.9 * oncoming.sum()
+    np.testing.assert_array_equal(ignore == IGNORE, dropped)          # exactly what contact dropped
+    np.testing.assert_array_equal(np.where(ignore == IGNORE, 0, ignore), static)
+    assert (ignore[paper == 0] != IGNORE).all()                       # the primary region stays static
+
+
+@pytest.mark.parametrize("mode, value", [("paper", "ignore"), ("rigid", "ignore"), ("contact", "maybe")])
+def test_unconfirmed_is_a_contact_mode_choice(mode: str, value: str) -> None:
+    s = make_scene(h=64, w=208, boxes=(ONCOMING,), cam_h=CAM_H)
+    with pytest.raises(UserError, match="unconfirmed must be one of"):
+        segment_motion(s.flow, mode=mode, K=s.K, unconfirmed=value, rigid=s.flow)

@@ -169,3 +169,16 @@ def test_exact_flow_scores_better_than_dis(world, tmp_path: Path) -> None:
     assert exact["pixels"]["moving"] == dis["pixels"]["moving"]  # same GT, same objects
     assert exact["recall"] >= 0.5 and exact["precision"] >= 0.8, exact
     assert exact["recall"] > dis["recall"] + 0.3, (exact, dis)
+
+
+def test_pixels_of_no_region_are_not_dynamic() -> None:
+    """Label 255 (unconfirmed: ignore) on a moving object counts neither as a hit nor as dynamic."""
+    from jdof_pipe.segmentation.regions import IGNORE
+
+    labels, obj, motion = hand_scene()
+    base = quality_summary(frame_counts(labels, obj, motion))
+    ignored = labels.copy()
+    ignored[labels == 0] = IGNORE                                     # the static region, now in no region
+    q = quality_summary(frame_counts(ignored, obj, motion))
+    assert q["pixels"] == base["pixels"] and q["recall"] == base["recall"]
+    assert q["ranks"] == base["ranks"]

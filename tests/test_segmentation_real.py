@@ -21,6 +21,7 @@ from jdof_pipe.registry import Registry
 from jdof_pipe.resolve import resolve
 from jdof_pipe.runner import run
 from jdof_pipe.segmentation import region_stats, segment_motion
+from jdof_pipe.segmentation.regions import IGNORE
 from tests.scenes import assert_valid_labels
 
 DRIVE = "kitti_raw/2011_09_26/2011_09_26_drive_0013_sync/image_02/data"
@@ -81,22 +82,28 @@ def _kitti_sample_labels(folder: Path, backward: bool) -> tuple[dict[str, np.nda
 
 
 def _left_regions(lab: np.ndarray) -> int:
-    return sum(np.nonzero(lab == r)[1].mean() < 608 for r in range(1, int(lab.max()) + 1))
+    """Dynamic regions (labels 1..254) whose mean column is on the left half."""
+    return sum(np.nonzero(lab == r)[1].mean() < 608 for r in np.unique(lab) if 0 < r < IGNORE)
 
 
 def test_kitti_sample_keeps_the_car_and_drops_the_left_near_field(
         real_data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    # issue 18's KITTI check on the shipped manifest: contact mode with the flow t -> t-1 (the demo's
-    # cold start stays paper mode, 12 of 21 regions on the left here: docs/EXPERIMENTS.md, session 16)
+    # issue 18's KITTI check on the shipped manifest, segmenting as the demo's cold start does:
+    # contact mode with the flow t -> t-1, the paper regions it drops in no region (label 255)
     monkeypatch.setenv("JDOF_REAL_DATA", str(real_data))
     labels, summary = _kitti_sample_labels(tmp_path / "back", backward=True)
     assert len(labels) == 3 and summary["mode"] == "contact"
     for key, lab in sorted(labels.items()):
-        assert (lab[CAR_BODY] > 0).mean() > 0.9, key                 # the overtaking car, every frame
+        car = lab[CAR_BODY]
+        assert ((car > 0) & (car != IGNORE)).mean() > 0.9, key      # the overtaking car, every frame
         assert _left_regions(lab) == 0, key                          # none on the static left half
+    # the paper's regions on the static near field are in no region: not trained as moving, and
+    # their flow (DIS's least reliable) not fitted either
+    left = np.stack([lab[:, :608] for lab in labels.values()])
+    assert (left == IGNORE).mean() > 0.2 and summary["ignored_fraction"] > 0.1   # 0.30 and 0.18
     # forward only (paper mode: 12 of 21 regions on the left half): the tree at the left border of
     # frame 3 leaves the view, DIS's flow to t+1 points towards the focus of expansion there and
     # reads as a point beyond the ground; t-1 still sees it, static (docs/EXPERIMENTS.md)
     forward, _ = _kitti_sample_labels(tmp_path / "fwd", backward=False)
     assert [_left_regions(forward[k]) for k in sorted(forward)] == [0, 0, 1]
-    assert all((forward[k][CAR_BODY] > 0).mean() > 0.9 for k in forward)
+    assert all(((forward[k][CAR_BODY] > 0) & (forward[k][CAR_BODY] != IGNORE)).mean() > 0.9 for k in forward)

@@ -259,3 +259,31 @@ def test_depth_hold_steps_skip_only_the_depthnets_first_steps() -> None:
             assert same == (held and n == "depth"), (step, n)
     assert optims["depth"].state[next(iter(nets.depth.parameters()))]["step"] == 1  # Adam saw one step
     assert [config().holds_depth(0), cfg.holds_depth(1), cfg.holds_depth(2)] == [False, True, False]
+
+
+def test_pixels_of_no_region_are_in_no_region_copy() -> None:
+    """Label 255 (segment param unconfirmed: ignore) is neither static nor dynamic: no region copy
+    holds it, so no loss but smoothness sees it, and the region cap does not merge it into region 0."""
+    from jdof_pipe.segmentation.regions import IGNORE
+    from jdof_pipe.train.step import cap_regions
+
+    labels = make_batch().labels.clone()
+    labels[1, 20:30, 0:10] = IGNORE
+    masks = masks_from_labels(cap_regions(labels, 1))
+    assert masks.shape[1] == 2                                        # primary and region 1 only
+    assert (masks[1, :, 20:30, 0:10] == 0).all()                      # in no region
+    outside = torch.ones(2, H, W, dtype=torch.bool)
+    outside[1, 20:30, 0:10] = False
+    assert (masks.sum(dim=1)[outside] == 1).all()                     # every other pixel in one
+    cfg = config(max_regions=1)
+    nets = nets_for(cfg)
+    seen: list[torch.Tensor] = []
+    nets.depth.register_forward_hook(lambda m, inp, out: seen.append(inp[0]))
+    batch = make_batch()
+    ignored = Batch(batch.prev, batch.cur, batch.next, batch.K, labels, batch.keys)
+    _, n = paper_objectives(plain(nets), ignored, cfg.loss_config(), max_regions=1)
+    assert n == 3 and seen[0].shape[0] == 6                            # the copies of t, then of t+1
+    copies = seen[0][[2, 5]]                                           # sample 1's only copy (primary)
+    assert (copies[:, :, 20:30, 0:10] == 0).all()                      # blank in it, in t and t+1
+    assert (copies[:, :, 20:30, 10:20] != 0).all()                     # beside it sample 1 is seen
+    assert (seen[0][0, :, 20:30, 0:10] != 0).all()                     # sample 0's primary has it

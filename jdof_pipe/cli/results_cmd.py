@@ -91,7 +91,7 @@ def mask_lines(cache_root: Path, mask_entries: dict[str, str], max_regions: int 
     """One line per run of epochs that trained on the same mask entry (``summary.json``
     ``mask_entries``: ``{epoch: segment key}``): its dynamic regions and samples, from the segment
     entry's own ``summary.json`` (every sample has one primary region, so dynamic = regions -
-    samples), and on the synthetic world the masks' recall and precision (:func:`quality_text`; with
+    samples; the share of pixels in no region where there are any), and on the synthetic world the masks' recall and precision (:func:`quality_text`; with
     the training's ``max_regions`` also those of the regions it uses). A
     refresh whose masks hold no dynamic region shows as 0: the method then trains every sample as
     one static region."""
@@ -109,6 +109,8 @@ def mask_lines(cache_root: Path, mask_entries: dict[str, str], max_regions: int 
             fetch(seg_entry, "summary.json")  # a remote cache: from the store
             seg = json.loads(seg_entry.file("summary.json").read_text())
             counts = f"{seg['regions'] - seg['samples']} dynamic regions in {seg['samples']} samples"
+            if seg.get("ignored_fraction"):  # segment param unconfirmed: ignore
+                counts += f", {100 * seg['ignored_fraction']:.1f} % of the pixels in no region"
             counts += quality_text(seg, max_regions)
         except (OSError, ValueError, KeyError, TypeError):
             counts = "its summary.json is not in the cache"

@@ -12,6 +12,7 @@ from typing import Mapping
 import numpy as np
 
 from jdof_pipe.segmentation import segment_motion
+from jdof_pipe.segmentation.regions import dynamic_count
 from jdof_pipe.viz.depth_color import INVALID, depth_to_rgb, dilate_sparse, error_to_rgb
 from jdof_pipe.viz.flow_color import flow_to_rgb
 from jdof_pipe.viz.overlay import overlay_labels
@@ -69,7 +70,7 @@ def flow_key(size: int = 64) -> np.ndarray:
 
 def mask_panels(frame: np.ndarray, first: np.ndarray, latest: np.ndarray | None) -> list[Panel]:
     """A training sample's frame with its first and (if any) latest refreshed region labels."""
-    panels = [("frame t", frame), (f"first masks ({int(first.max())} dynamic)", overlay_labels(frame, first))]
+    panels = [("frame t", frame), (f"first masks ({dynamic_count(first)} dynamic)", overlay_labels(frame, first))]
     if latest is not None:
-        panels.append((f"latest refreshed masks ({int(latest.max())} dynamic)", overlay_labels(frame, latest)))
+        panels.append((f"latest refreshed masks ({dynamic_count(latest)} dynamic)", overlay_labels(frame, latest)))
     return panels

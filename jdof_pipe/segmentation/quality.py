@@ -3,7 +3,7 @@
 Per frame, every moving object falls in a bucket by its *own motion* (px: the GT flow minus the
 flow it would have if static; :mod:`.sample_gt` gives one value per object), and two pixel
 counts are kept per bucket: the object's pixels and those of them inside a dynamic region
-(label > 0). With ``dynamic`` = all pixels of dynamic regions:
+(label 1..254; :data:`~jdof_pipe.segmentation.regions.IGNORE`, in no region, is not dynamic). With ``dynamic`` = all pixels of dynamic regions:
 
 * recall = moving-object pixels inside dynamic regions / all moving-object pixels;
 * precision = dynamic-region pixels on moving objects / all dynamic-region pixels.
@@ -27,6 +27,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from jdof_pipe.segmentation.regions import IGNORE
+
 VISIBLE_PX = 4.0
 RANKS = 8
 BUCKETS: tuple[tuple[str, float, float], ...] = (
@@ -47,13 +49,13 @@ def bucket_of(motion: float) -> str:
 
 
 def frame_counts(labels: np.ndarray, obj: np.ndarray, motion: Mapping[int, float]) -> Counts:
-    """One frame's counts. labels ``(H, W)`` int (0 = primary, > 0 dynamic); obj ``(H, W)`` int object
+    """One frame's counts. labels ``(H, W)`` int (0 = primary, 1..254 dynamic, 255 no region); obj ``(H, W)`` int object
     ids (0 = static world) at the same size; motion: own motion (px) of each *moving* object id
     (ids not in it, e.g. parked cars, count as static). Objects with no pixel here are skipped."""
     if labels.shape != obj.shape:
         raise ValueError(f"frame_counts: labels {labels.shape} and object ids {obj.shape} differ in size")
     ids = obj.astype(np.int64).ravel()
-    dynamic = labels.ravel() > 0
+    dynamic = (labels.ravel() > 0) & (labels.ravel() != IGNORE)
     n = int(ids.max(initial=0)) + 1
     pixels = np.bincount(ids, minlength=n)
     inside = np.bincount(ids[dynamic], minlength=n)

@@ -23,7 +23,16 @@ import numpy as np
 from jdof_pipe.segmentation.fill import UNLABELLED, fill_unlabelled
 
 MAX_REGIONS = 255  # labels 0..254; 255 marks holes while labelling, so uint8 always suffices
+# In a finished label map 255 marks a pixel of no region (contact mode's ``unconfirmed: ignore``):
+# neither static nor dynamic, so training leaves it out of every loss but the smoothness term.
+IGNORE = 255
 _SHIFT_DOWN = np.concatenate([[UNLABELLED], np.arange(255)]).astype(np.uint8)  # 0 -> hole, i -> i-1
+
+
+def dynamic_count(labels: np.ndarray) -> int:
+    """The number of dynamic regions (labels 1..254) present in a label map ``(H, W)``."""
+    present = np.bincount(labels.ravel().astype(np.int64), minlength=256)[1:IGNORE]
+    return int((present > 0).sum())
 
 
 def block_core(core: np.ndarray, block: int) -> np.ndarray:

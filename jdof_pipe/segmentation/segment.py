@@ -18,7 +18,10 @@ moving regions where the paper saw nothing.
 ``mode="contact"`` keeps the paper's regions only where the flow, read as a static point under
 the fitted ego-motion, stands off the ground (:mod:`.contact`): a car floating above the road
 (oncoming) or a point beyond it (a car ahead at our speed; with ``flow_back=`` only where the flow
-t -> t-1 agrees).
+t -> t-1 agrees). The paper's regions it does not confirm join the static region 0 or, with
+``unconfirmed="ignore"``, get :data:`~jdof_pipe.segmentation.regions.IGNORE`: an outlined flow
+discontinuity that does not read as motion is where the flow is least trusted (a static object
+leaving the view, a depth edge), so training leaves it out rather than fit the flow there.
 
 ``mode="rigid"`` compares the flow with a given rigid flow (``rigid=``: the flow the current depth
 and pose give a static scene, :mod:`.rigid`): what disagrees by more than ``rigid_px`` and
@@ -37,7 +40,7 @@ import numpy as np
 
 from jdof_pipe.errors import UserError
 from jdof_pipe.segmentation.edges import core_mask
-from jdof_pipe.segmentation.regions import label_regions
+from jdof_pipe.segmentation.regions import IGNORE, label_regions
 from jdof_pipe.segmentation.residual import RATIO as RESIDUAL_RATIO
 from jdof_pipe.segmentation.residual import THRESHOLD as RESIDUAL_THRESHOLD
 from jdof_pipe.segmentation.residual import segment_residual
@@ -51,6 +54,7 @@ from jdof_pipe.segmentation.workspace import workspace
 REFERENCE_SHAPE = (352, 1216)
 PAPER_MIN_AREA = 3000
 MODES = ("paper", "residual", "hybrid", "rigid", "contact")
+UNCONFIRMED = ("static", "ignore")
 
 
 def effective_min_area(shape: tuple[int, ...], min_area: float | None = None) -> float:
@@ -96,21 +100,39 @@ def _check_rigid(rigid: np.ndarray | None, shape: tuple[int, ...], px: float, ra
     return _like_flow(rigid, shape, "rigid", "rigid flow")
 
 
+def _contact(paper: np.ndarray, flow: np.ndarray, smoothed: np.ndarray, K: np.ndarray | None, area: float,
+             kernels: tuple[int, ...], flow_back: np.ndarray | None, unconfirmed: str) -> np.ndarray:
+    """Contact mode on the paper's labels ``(H, W)`` uint8 (:func:`segment_motion`'s arguments)."""
+    from jdof_pipe.segmentation.contact import contact_filter
+    from jdof_pipe.segmentation.egomotion import fit_egomotion, guess_intrinsics
+
+    Kc = guess_intrinsics(*flow.shape[:2]) if K is None else np.asarray(K, np.float64)
+    ego = fit_egomotion(smoothed, Kc)
+    back = None
+    if flow_back is not None:
+        flow_back = _like_flow(flow_back, flow.shape, "flow_back", "flow t -> t-1")
+        back = (flow_back, fit_egomotion(smooth_flow(flow_back, kernels), Kc))
+    out = contact_filter(paper, flow, ego, area, back=back)
+    if unconfirmed == "ignore":
+        out[(paper > 0) & (out == 0)] = IGNORE
+    return out
+
+
 def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None = None,
                    threshold: float = 0.5, *, kernels: tuple[int, ...] = PAPER_KERNELS,
                    bridge: float = 8.0, block: int = 2, K: np.ndarray | None = None,
                    residual_threshold: float = RESIDUAL_THRESHOLD, residual_ratio: float = RESIDUAL_RATIO,
                    rigid: np.ndarray | None = None, rigid_px: float = RIGID_PX, rigid_ratio: float = RIGID_RATIO,
                    flow_back: np.ndarray | None = None, rigid_back: np.ndarray | None = None,
-                   scale: float | None = None) -> np.ndarray:
+                   scale: float | None = None, unconfirmed: str = "static") -> np.ndarray:
     """Segment a flow field into motion regions.
 
     flow: ``(H, W, 2)`` float32, (u, v) in px. Returns ``(H, W)`` uint8 labels 0..k (k <= 254),
     1..k by decreasing area. Label 0 is the primary (static) region: in ``paper`` mode the largest
     region, in ``residual`` mode every pixel the fitted ego-motion explains (connected or not), in
     ``hybrid`` mode the paper's, less the residual moving regions added, in ``rigid`` mode every
-    pixel the rigid flow explains, in ``contact`` mode every pixel outside the kept parts.
-    Every pixel has a label: outline pixels join their nearest region, regions under the minimum
+    pixel the rigid flow explains, in ``contact`` mode every pixel outside the kept parts (with
+    ``unconfirmed="ignore"`` only those outside the paper's dynamic regions). Every pixel has a label: outline pixels join their nearest region, regions under the minimum
     area merge into the neighbour they share the longest border with.
 
     mode: ``"paper"``, ``"residual"``, ``"hybrid"``, ``"rigid"`` or ``"contact"`` (module docstring). min_area: px
@@ -127,9 +149,14 @@ def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None
     ``|flow - rigid| > max(rigid_px, rigid_ratio * |rigid|)``. flow_back, rigid_back: ``(H, W, 2)``
     flow and rigid flow t -> t-1 (both or neither; ``rigid`` mode): a pixel whose rigid flow or flow
     t -> t+1 leaves the image is tested against them instead (:mod:`.rigid`). In ``contact`` mode flow_back
-    alone: a point beyond the ground must be one in t-1 too (:mod:`.contact`).
+    alone: a point beyond the ground must be one in t-1 too (:mod:`.contact`). unconfirmed
+    (``contact`` mode): ``"static"`` (the paper's regions the contact test drops join region 0) or
+    ``"ignore"`` (they get label :data:`~jdof_pipe.segmentation.regions.IGNORE`, 255: in no region).
     """
     flow = _check(flow, mode, min_area, threshold)
+    if unconfirmed not in UNCONFIRMED or (unconfirmed != "static" and mode != "contact"):
+        raise UserError(f"segment_motion: unconfirmed must be one of {UNCONFIRMED}, and other than 'static' "
+                        f"only in mode 'contact'; got {unconfirmed!r} in mode {mode!r}")
     area = effective_min_area(flow.shape, min_area)
     s = width_scale(flow.shape[1]) if scale is None else float(scale)
     kernels, bridge, block = scale_kernels(tuple(kernels), s), bridge * s, scale_block(block, s)
@@ -154,16 +181,7 @@ def segment_motion(flow: np.ndarray, mode: str = "paper", min_area: float | None
     core = core_mask(smooth_flow(flow, kernels, out=ws.smoothed), threshold, ws)
     labels = label_regions(core, area, bridge=bridge, block=block)
     if mode == "contact":
-        from jdof_pipe.segmentation.contact import contact_filter
-        from jdof_pipe.segmentation.egomotion import fit_egomotion, guess_intrinsics
-
-        Kc = guess_intrinsics(*flow.shape[:2]) if K is None else np.asarray(K, np.float64)
-        ego = fit_egomotion(ws.smoothed, Kc)
-        back = None
-        if flow_back is not None:
-            flow_back = _like_flow(flow_back, flow.shape, "flow_back", "flow t -> t-1")
-            back = (flow_back, fit_egomotion(smooth_flow(flow_back, kernels), Kc))
-        return contact_filter(labels, flow, ego, area, back=back)
+        return _contact(labels, flow, ws.smoothed, K, area, kernels, flow_back, unconfirmed)
     if mode == "hybrid":
         from jdof_pipe.segmentation.hybrid import combine
 

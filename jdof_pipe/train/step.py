@@ -21,6 +21,7 @@ from torch import Tensor
 from jdof_pipe.errors import UserError
 from jdof_pipe.losses import JointLossConfig, Objectives, build_region_batch, joint_objectives, masks_from_labels
 from jdof_pipe.models import JointOutputs, joint_forward
+from jdof_pipe.segmentation.regions import IGNORE
 from jdof_pipe.train.batch import Batch
 from jdof_pipe.train.config import TrainConfig
 from jdof_pipe.train.nets import TrainNets
@@ -36,7 +37,10 @@ def as_float(out: JointOutputs) -> JointOutputs:
 
 def cap_regions(labels: Tensor, max_regions: int | None) -> Tensor:
     """Labels ``(B, H, W)`` with dynamic regions beyond the ``max_regions`` largest merged into the
-    primary region 0 (the segment stage numbers them 1..k largest first); None keeps all."""
+    primary region 0 (the segment stage numbers them 1..k largest first); None keeps all. Pixels
+    of no region (:data:`~jdof_pipe.segmentation.regions.IGNORE`) become -1, which no region mask
+    holds (:func:`~jdof_pipe.losses.masks_from_labels`): every loss but smoothness leaves them out."""
+    labels = labels.masked_fill(labels == IGNORE, -1)
     return labels if max_regions is None else labels.masked_fill(labels > max_regions, 0)
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from jdof_pipe.segmentation.regions import IGNORE
+
 
 def label_colors(n: int) -> np.ndarray:
     """``(n, 3)`` uint8 RGB: label 0 (primary, static) grey, dynamic labels distinct saturated hues."""
@@ -17,8 +19,11 @@ def label_colors(n: int) -> np.ndarray:
 
 
 def overlay_labels(rgb: np.ndarray, labels: np.ndarray, alpha: float = 0.5) -> np.ndarray:
-    """``rgb (H, W, 3)`` uint8 blended with the colour of ``labels (H, W)``; region outlines in white."""
+    """``rgb (H, W, 3)`` uint8 blended with the colour of ``labels (H, W)`` (pixels of no region,
+    :data:`~jdof_pipe.segmentation.regions.IGNORE`, black); region outlines in white."""
     colors = label_colors(int(labels.max()) + 1)
+    if len(colors) > IGNORE:
+        colors[IGNORE] = 0
     tint = colors[labels]
     out = (rgb.astype(np.float32) * (1 - alpha) + tint.astype(np.float32) * alpha).round().astype(np.uint8)
     edges = cv2.morphologyEx(labels.astype(np.uint8), cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)) > 0
