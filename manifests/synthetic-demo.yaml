@@ -36,10 +36,11 @@ stages:
     # point under the fitted ego-motion, floats above the ground or sinks below it in t+1 and t-1
     # (mode contact: recall 0.53, precision 0.77 of the moving objects with >= 4 px own motion;
     # summary.json quality, jdof-pipe results). unconfirmed: ignore puts the paper regions it drops
-    # (18 % of the pixels: static objects at a depth edge, where DIS errs most) in no region, so
-    # training fits neither a pose nor the flow there. Against the paper's regions as they are
-    # (mode paper): static AbsRel 0.015 better, moving objects 0.038 worse over three seeds, and no
-    # dynamic region on KITTI 0013's static left side instead of 12 (docs/EXPERIMENTS.md).
+    # in no region (5.4 % of the pixels here, 18 % on KITTI 0013: static objects at depth edges,
+    # where DIS errs most), so training fits neither a pose nor the flow there. Against the paper's
+    # regions as they are (mode paper): static AbsRel 0.015 better, moving objects 0.038 worse over
+    # three seeds, and no dynamic region on KITTI 0013's static left side instead of 12
+    # (docs/EXPERIMENTS.md).
     # rigid_px / rigid_ratio: the thresholds of train's rigid refresh (used, and keyed, in mode rigid
     # only; they key the train entry through its refresh)
     params: {mode: contact, unconfirmed: ignore, min_area: 3000, rigid_px: 26.4, rigid_ratio: 0.7}
