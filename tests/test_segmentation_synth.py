@@ -2,7 +2,8 @@
 issue 18 revised it: a regression guard on DIS instead of the 0.6 IoU bar).
 
 A tiny world is built through the real ``synth`` stage with the demo manifest's car and ego
-parameters (fewer drives and frames); the demo manifest's segment mode is scored with
+parameters (fewer drives and frames); the demo manifest's segment mode (and, for the DIS IoU
+guard, the paper's) is scored with
 ``benchmarks/seg_score.py`` on the exact GT flow, on OpenCV DIS flow with the demo's flow
 stage settings (``DisFlow.from_params``) and on the bare DIS ``medium`` preset.
 """
@@ -58,7 +59,10 @@ def scores(world: Path, demo: dict) -> dict[tuple[str, str], Tally]:
     dis, preset = DisFlow.from_params(flow_params), DisFlow(flow_params.get("dis_preset", "medium"))
     sources = {"gt": lambda f: f.flow, "dis": lambda f: dis(f.rgb, f.rgb_next),
                "preset": lambda f: preset(f.rgb, f.rgb_next)}
-    modes = {"configured": {"mode": seg.get("mode", "paper"), "threshold": seg.get("threshold", 0.5)}}
+    mode = seg.get("mode", "paper")
+    own_K = {"K": True} if mode in ("residual", "hybrid", "contact") else {}  # as the segment stage does
+    modes = {"configured": {"mode": mode, "threshold": seg.get("threshold", 0.5), **own_K},
+             "paper": {"mode": "paper", "threshold": seg.get("threshold", 0.5)}}  # the IoU guard's mode
     return score_world(world, sources, modes, min_area=seg.get("min_area", 3000))
 
 
@@ -121,5 +125,5 @@ def test_dis_flow_finds_the_moving_cars(scores: dict[tuple[str, str], Tally]) ->
     # both frames, occluded pixels filled in, reaches only ~0.63, and the same world at the paper's
     # 1216x352 reaches 0.40 (paper) / 0.55 (hybrid), so 0.6 needs a practically exact two-frame
     # flow (benchmarks/segment_iou.py --by-motion [--size 1216x352 --drives 3]).
-    s = scores[("dis", "configured")].summary()
+    s = scores[("dis", "paper")].summary()
     assert s["mean_iou"] >= 0.38, s
