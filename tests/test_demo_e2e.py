@@ -40,6 +40,32 @@ def test_run_all_then_results(tmp_path: Path) -> None:
     assert re.search(r"masks, epoch 0: [^\n]* samples, \d+\.\d % of the pixels in no region", out)
     report = Path(out.split("report: ")[1].strip())
     assert report.is_file() and report.stat().st_size > 10_000
+    _show_sample_counts_regions(cli, m, tmp_path)
     again = subprocess.run(cli + ["run", "all", "-m", str(m), "--cache-root", str(tmp_path / "c")],
                            capture_output=True, text=True, timeout=120)
     assert again.stdout.count("complete (nothing to do)") == len(demo["stages"])
+
+
+def _show_sample_counts_regions(cli: list[str], m: Path, tmp_path: Path) -> None:
+    """`cache show-sample` on the sample with the most pixels in no region (label 255) of the cold-start
+    masks: it counts dynamic regions 1..254 only and states the share of pixels in no region."""
+    import json
+
+    import numpy as np
+
+    from jdof_pipe.npzio import load_npz
+    from jdof_pipe.segmentation.regions import IGNORE, dynamic_count
+
+    (seg,) = [d for d in (tmp_path / "c" / "segment").iterdir()
+              if json.loads((d / "summary.json").read_text())["mode"] == "contact"]
+    labels = {k: v for f in sorted(seg.glob("labels/*.npz")) for k, v in load_npz(f).items()}
+    key = max(labels, key=lambda k: (labels[k] == IGNORE).mean())
+    lab = labels[key]
+    res = subprocess.run(cli + ["cache", "show-sample", key, "-m", str(m), "--cache-root", str(tmp_path / "c"),
+                                "--out", str(tmp_path / "s.png")], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    line = f"{key}: {dynamic_count(lab)} dynamic region(s)"
+    if (lab == IGNORE).any():
+        line += f", {100 * (lab == IGNORE).mean():.1f} % of the pixels in no region (black)"
+    assert line in res.stdout and (tmp_path / "s.png").stat().st_size > 1000
+    assert dynamic_count(lab) == len(set(np.unique(lab)) - {0, IGNORE})

@@ -37,6 +37,7 @@ def show_sample(key: str, manifest_path: Path, cache_root: str | None, out: Path
     from jdof_pipe.flow.layout import load_flows
     from jdof_pipe.segmentation.layout import load_labels
     from jdof_pipe.viz.flow_color import flow_to_rgb
+    from jdof_pipe.segmentation.regions import IGNORE, dynamic_count
     from jdof_pipe.viz.overlay import overlay_labels, side_by_side
 
     sanitize_key(key)
@@ -55,7 +56,9 @@ def show_sample(key: str, manifest_path: Path, cache_root: str | None, out: Path
     if "segment" in entries:
         labels = load_labels(entries["segment"], part)[key]
         panels.append(overlay_labels(sample["cur"], labels))
-        click.echo(f"{key}: {int(labels.max())} dynamic region(s)")
+        ignored = float((labels == IGNORE).mean())
+        click.echo(f"{key}: {dynamic_count(labels)} dynamic region(s)"
+                   + (f", {100 * ignored:.1f} % of the pixels in no region (black)" if ignored else ""))
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
