@@ -64,19 +64,24 @@ PARAMS = {
 }
 
 
+def _unconfirmed(params: Mapping[str, Any]) -> str:
+    """What ``unconfirmed`` does here: its value in contact mode, ``static`` (no effect) in the others."""
+    return params["unconfirmed"] if params["mode"] == "contact" else "static"
+
+
 def _key_extra(params: Mapping[str, Any], manifest: Manifest) -> dict[str, Any]:
     # contact and rigid mode changed what they make of the flows t -> t-1 (a flow entry with backward:
     # true): the same inputs may now give other labels, so their entries got new keys
     if params["mode"] == "contact":  # unconfirmed keyed when it is not the default (older keys stand)
-        return {"contact_version": 2, **({} if params["unconfirmed"] == "static" else
-                                         {"unconfirmed": params["unconfirmed"]})}
+        return {"contact_version": 2, **({} if _unconfirmed(params) == "static" else
+                                         {"unconfirmed": _unconfirmed(params)})}
     return {**{k: params[k] for k in RIGID_PARAMS}, "rigid_version": 2} if params["mode"] == "rigid" else {}
 
 
 def _params_hash(params: dict) -> str:
     """A short hash of the params that shape the labels (the rigid ones in rigid mode only)."""
     used = {k: v for k, v in params.items() if (params["mode"] == "rigid" or k not in RIGID_PARAMS)
-            and (k != "unconfirmed" or (params["mode"] == "contact" and v != "static"))}
+            and (k != "unconfirmed" or _unconfirmed(params) != "static")}
     return hashlib.sha256(json.dumps(used, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -132,7 +137,7 @@ def _run_part(ctx: Context, part: str, w: PartWriter) -> None:
             lab = segment_motion(flow, mode=p["mode"], min_area=p["min_area"], threshold=p["threshold"],
                                  K=intrinsics_at(K, size, flow.shape), rigid=rigid, rigid_px=p["rigid_px"],
                                  rigid_ratio=p["rigid_ratio"], flow_back=back, rigid_back=rigid_back,
-                                 unconfirmed=p["unconfirmed"] if p["mode"] == "contact" else "static").astype(np.uint8)
+                                 unconfirmed=_unconfirmed(p)).astype(np.uint8)
         labels[key], labels_t1[key] = lab, warp_labels(lab, flow)
         pixels += lab.size
         ignored += int((lab == IGNORE).sum())

@@ -36,8 +36,8 @@ def show_sample(key: str, manifest_path: Path, cache_root: str | None, out: Path
     from jdof_pipe.data.triplet import sanitize_key
     from jdof_pipe.flow.layout import load_flows
     from jdof_pipe.segmentation.layout import load_labels
-    from jdof_pipe.viz.flow_color import flow_to_rgb
     from jdof_pipe.segmentation.regions import IGNORE, dynamic_count
+    from jdof_pipe.viz.flow_color import flow_to_rgb
     from jdof_pipe.viz.overlay import overlay_labels, side_by_side
 
     sanitize_key(key)

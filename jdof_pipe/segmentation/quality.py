@@ -55,13 +55,14 @@ def frame_counts(labels: np.ndarray, obj: np.ndarray, motion: Mapping[int, float
     if labels.shape != obj.shape:
         raise ValueError(f"frame_counts: labels {labels.shape} and object ids {obj.shape} differ in size")
     ids = obj.astype(np.int64).ravel()
-    dynamic = (labels.ravel() > 0) & (labels.ravel() != IGNORE)
+    flat = labels.ravel()
+    dynamic = (flat > 0) & (flat != IGNORE)
     n = int(ids.max(initial=0)) + 1
     pixels = np.bincount(ids, minlength=n)
     inside = np.bincount(ids[dynamic], minlength=n)
     out = empty_counts()
     out["frames"], out["dynamic_px"] = 1, int(dynamic.sum())
-    rank = np.minimum(labels.ravel()[dynamic].astype(np.int64), RANKS) - 1
+    rank = np.minimum(flat[dynamic].astype(np.int64), RANKS) - 1
     visible = np.zeros(n, bool)
     visible[[o for o, m in motion.items() if 0 < o < n and m >= VISIBLE_PX]] = True
     out["ranks"] = {"dynamic_px": np.bincount(rank, minlength=RANKS).tolist(),
